@@ -1,0 +1,4 @@
+//! Subcommand implementations, one module each.
+
+pub mod bench;
+pub mod train;

@@ -1,0 +1,39 @@
+//! The `ipso` binary: one subcommand per stage (demo, collect, train, eval, table, replay, bench).
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod cmd;
+
+/// Implicit Policy-Steered Optimization: train diffusion policies and steer them at run time.
+#[derive(Parser)]
+#[command(name = "ipso", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// The subcommands. Each lives in its own module under `cmd/`.
+#[derive(Subcommand)]
+enum Command {
+    /// Train a diffusion policy from a TOML config.
+    Train(cmd::train::TrainArgs),
+    /// Benchmarks (policy, pusht).
+    #[command(subcommand)]
+    Bench(cmd::bench::BenchCommand),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Train(a) => cmd::train::run(a),
+        Command::Bench(b) => cmd::bench::run(b),
+    }
+}

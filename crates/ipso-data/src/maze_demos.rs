@@ -1,0 +1,1 @@
+//! Maze demonstrations: smooth, varied, wall-free expert paths between random free cells.

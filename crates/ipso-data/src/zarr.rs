@@ -1,0 +1,1 @@
+//! Reading and writing Zarr v2 arrays.

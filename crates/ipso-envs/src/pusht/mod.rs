@@ -1,0 +1,1 @@
+//! PushT: a port of the pymunk reference environment onto rapier2d.
