@@ -1,14 +1,5 @@
-pub fn add(left: u64, right: u64) -> u64 {
-    left + right
-}
+//! The CNN diffusion policy: conditional U-Net1D, DDPM/DDIM noise schedules, training
+//! (AdamW, warm-up + cosine, EMA), checkpoints (native and LeRobot) and batched sampling.
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn it_works() {
-        let result = add(2, 2);
-        assert_eq!(result, 4);
-    }
-}
+pub mod config;
+pub mod fast;
