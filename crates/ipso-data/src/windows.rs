@@ -1,1 +1,178 @@
-//! TODO
+//! Windowed sampling of episodes for diffusion-policy training: windows of `horizon` steps
+//! starting `obs_steps - 1` steps in the past, with the episode's edge frames repeated where a
+//! window runs past either end (pad before = obs_steps - 1, pad after = action_steps - 1).
+
+use crate::episodes::{EpisodeError, Episodes};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+/// How windows are cut.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WindowSpec {
+    /// Window length H (the prediction horizon).
+    pub horizon: usize,
+    /// Observation steps To at the start of the window.
+    pub obs_steps: usize,
+    /// Executed action steps Ta (sets the padding after the episode end to Ta - 1).
+    pub action_steps: usize,
+}
+
+/// All windows of a set of episodes.
+#[derive(Debug, Clone)]
+pub struct WindowDataset<'a> {
+    episodes: &'a Episodes,
+    spec: WindowSpec,
+    /// (episode, first step of the window relative to the episode start; may be negative).
+    index: Vec<(usize, i64)>,
+}
+
+/// Split episode ids into (train, validation), holding out `val_fraction` of them (at least
+/// one when the fraction is positive and there are two or more episodes), chosen with `seed`.
+pub fn split_episodes(n: usize, val_fraction: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    let mut ids: Vec<usize> = (0..n).collect();
+    ids.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let mut n_val = (n as f64 * val_fraction).round() as usize;
+    if val_fraction > 0.0 && n >= 2 {
+        n_val = n_val.max(1);
+    }
+    let n_val = n_val.min(n.saturating_sub(1));
+    let mut val = ids[..n_val].to_vec();
+    let mut train = ids[n_val..].to_vec();
+    val.sort_unstable();
+    train.sort_unstable();
+    (train, val)
+}
+
+impl<'a> WindowDataset<'a> {
+    /// Index the windows of the episodes `ids`.
+    pub fn new(
+        episodes: &'a Episodes,
+        ids: &[usize],
+        spec: WindowSpec,
+    ) -> Result<Self, EpisodeError> {
+        if spec.horizon == 0 || spec.obs_steps == 0 || spec.obs_steps > spec.horizon {
+            return Err(EpisodeError::Inconsistent(format!(
+                "window spec needs 0 < obs_steps <= horizon, got {spec:?}"
+            )));
+        }
+        let pad_before = spec.obs_steps as i64 - 1;
+        let pad_after = spec.action_steps.max(1) as i64 - 1;
+        let mut index = Vec::new();
+        for &e in ids {
+            if e >= episodes.num_episodes() {
+                return Err(EpisodeError::Inconsistent(format!(
+                    "episode {e} out of range ({} episodes)",
+                    episodes.num_episodes()
+                )));
+            }
+            let len = episodes.episode_range(e).len() as i64;
+            let last_start = len - spec.horizon as i64 + pad_after;
+            for s in -pad_before..=last_start {
+                index.push((e, s));
+            }
+        }
+        if index.is_empty() {
+            return Err(EpisodeError::Empty);
+        }
+        Ok(Self {
+            episodes,
+            spec,
+            index,
+        })
+    }
+
+    /// Number of windows.
+    pub fn len(&self) -> usize {
+        self.index.len()
+    }
+
+    /// Always false: construction fails on an empty set.
+    pub fn is_empty(&self) -> bool {
+        self.index.is_empty()
+    }
+
+    /// The window spec.
+    pub fn spec(&self) -> WindowSpec {
+        self.spec
+    }
+
+    /// Append window `i`: observations of its first To steps (To · obs_dim values) to `obs`
+    /// and its H actions (H · action_dim values) to `actions`.
+    pub fn push_window(&self, i: usize, obs: &mut Vec<f32>, actions: &mut Vec<f32>) {
+        let (e, start) = self.index[i];
+        let range = self.episodes.episode_range(e);
+        let (od, ad) = (self.episodes.obs_dim, self.episodes.action_dim);
+        let last = range.len() as i64 - 1;
+        let step = |k: usize| range.start + (start + k as i64).clamp(0, last) as usize;
+        for k in 0..self.spec.obs_steps {
+            let g = step(k);
+            obs.extend_from_slice(&self.episodes.obs[g * od..(g + 1) * od]);
+        }
+        for k in 0..self.spec.horizon {
+            let g = step(k);
+            actions.extend_from_slice(&self.episodes.actions[g * ad..(g + 1) * ad]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_episodes() -> Episodes {
+        // Episode 0: steps 0..3, episode 1: steps 3..8; obs = step index, action = 10 × index.
+        let obs: Vec<f32> = (0..8).map(|i| i as f32).collect();
+        let actions: Vec<f32> = (0..8).map(|i| 10.0 * i as f32).collect();
+        Episodes::new(1, 1, obs, actions, vec![3, 8]).unwrap()
+    }
+
+    #[test]
+    fn windows_pad_with_edge_frames() {
+        let eps = two_episodes();
+        let spec = WindowSpec {
+            horizon: 4,
+            obs_steps: 2,
+            action_steps: 2,
+        };
+        let ds = WindowDataset::new(&eps, &[0, 1], spec).unwrap();
+        // Episode of length L gives L - H + (Ta - 1) + (To - 1) + 1 windows: 3-4+1+1+1 = 2, 5-4+3 = 4.
+        assert_eq!(ds.len(), 6);
+        let (mut o, mut a) = (vec![], vec![]);
+        ds.push_window(0, &mut o, &mut a);
+        assert_eq!(o, vec![0.0, 0.0]);
+        assert_eq!(a, vec![0.0, 0.0, 10.0, 20.0]);
+        let (mut o, mut a) = (vec![], vec![]);
+        ds.push_window(5, &mut o, &mut a);
+        // Last window of episode 1 starts at its step 2 (global 5): 5 6 7 7.
+        assert_eq!(o, vec![5.0, 6.0]);
+        assert_eq!(a, vec![50.0, 60.0, 70.0, 70.0]);
+    }
+
+    #[test]
+    fn split_is_seeded_and_disjoint() {
+        let (t1, v1) = split_episodes(50, 0.02, 7);
+        let (t2, v2) = split_episodes(50, 0.02, 7);
+        assert_eq!((t1.clone(), v1.clone()), (t2, v2));
+        assert_eq!(v1.len(), 1);
+        assert_eq!(t1.len(), 49);
+        assert!(v1.iter().all(|v| !t1.contains(v)));
+    }
+
+    #[test]
+    fn rejects_bad_spec_and_ids() {
+        let eps = two_episodes();
+        let bad = WindowSpec {
+            horizon: 2,
+            obs_steps: 3,
+            action_steps: 1,
+        };
+        assert!(WindowDataset::new(&eps, &[0], bad).is_err());
+        let ok = WindowSpec {
+            horizon: 2,
+            obs_steps: 1,
+            action_steps: 1,
+        };
+        assert!(WindowDataset::new(&eps, &[5], ok).is_err());
+    }
+}

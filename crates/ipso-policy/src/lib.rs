@@ -3,3 +3,7 @@
 
 pub mod config;
 pub mod fast;
+pub mod schedule;
+pub mod unet;
+pub mod error;
+pub mod tensors;
