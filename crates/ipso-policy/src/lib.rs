@@ -2,8 +2,12 @@
 //! (AdamW, warm-up + cosine, EMA), checkpoints (native and LeRobot) and batched sampling.
 
 pub mod config;
-pub mod fast;
-pub mod schedule;
-pub mod unet;
 pub mod error;
+pub mod fast;
+pub mod policy;
+pub mod schedule;
 pub mod tensors;
+pub mod train;
+pub mod unet;
+
+pub use policy::DiffusionPolicy;

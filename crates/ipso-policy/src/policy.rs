@@ -1,0 +1,220 @@
+//! A trained diffusion policy: network, schedule, normalisers and observation settings, saved
+//! as a directory (`policy.json` + `model.safetensors`), with batched sampling.
+
+use crate::config::UnetConfig;
+use crate::error::{PolicyError, Result, check_finite, io_err};
+use crate::schedule::{NoiseSchedule, ScheduleConfig, randn};
+use crate::tensors::{read_tensor_file, write_tensor_file};
+use crate::unet::{ConditionalUnet1d, named_tensors, unet_from_tensors};
+use burn::tensor::{Device, Tensor, TensorData};
+use ipso_data::normalizer::MinMaxNormalizer;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// File name of the policy description inside a policy directory.
+pub const META_FILE: &str = "policy.json";
+/// File name of the (EMA) weights inside a policy directory.
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+
+/// Everything about a policy but its weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicyMeta {
+    /// Network shape.
+    pub unet: UnetConfig,
+    /// Noise schedule.
+    pub schedule: ScheduleConfig,
+    /// Width of one observation step.
+    pub obs_dim: usize,
+    /// Observation steps To in the condition.
+    pub obs_steps: usize,
+    /// Actions executed per replan (Ta).
+    pub action_steps: usize,
+    /// Per-step observation normaliser (width obs_dim).
+    pub obs_normalizer: MinMaxNormalizer,
+    /// Action normaliser (width action_dim).
+    pub action_normalizer: MinMaxNormalizer,
+    /// Optimisation steps the weights were trained for.
+    pub train_step: usize,
+    /// Where the weights came from: data, config, command.
+    pub provenance: serde_json::Value,
+}
+
+impl PolicyMeta {
+    /// Check that the parts agree with each other.
+    pub fn validate(&self) -> Result<()> {
+        self.unet.validate().map_err(PolicyError::Config)?;
+        if self.obs_steps * self.obs_dim != self.unet.cond_dim {
+            return Err(PolicyError::Config(format!(
+                "obs_steps {} x obs_dim {} != the network's cond_dim {}",
+                self.obs_steps, self.obs_dim, self.unet.cond_dim
+            )));
+        }
+        if self.obs_normalizer.dim() != self.obs_dim
+            || self.action_normalizer.dim() != self.unet.action_dim
+        {
+            return Err(PolicyError::Config(format!(
+                "normaliser widths ({}, {}) do not match obs_dim {} / action_dim {}",
+                self.obs_normalizer.dim(),
+                self.action_normalizer.dim(),
+                self.obs_dim,
+                self.unet.action_dim
+            )));
+        }
+        if self.action_steps == 0 || self.action_steps > self.unet.horizon {
+            return Err(PolicyError::Config(format!(
+                "action_steps {} must be in 1..={}",
+                self.action_steps, self.unet.horizon
+            )));
+        }
+        NoiseSchedule::new(self.schedule.clone()).map_err(PolicyError::Config)?;
+        Ok(())
+    }
+}
+
+/// A diffusion policy ready for inference.
+#[derive(Debug, Clone)]
+pub struct DiffusionPolicy {
+    /// Settings and normalisers.
+    pub meta: PolicyMeta,
+    /// The noise schedule (public: the alignment cost and guidance use it).
+    pub schedule: NoiseSchedule,
+    /// The noise model ε_θ (burn, inference device).
+    pub unet: ConditionalUnet1d,
+    device: Device,
+}
+
+impl DiffusionPolicy {
+    /// Assemble a policy from parts.
+    pub fn new(meta: PolicyMeta, unet: ConditionalUnet1d, device: Device) -> Result<Self> {
+        meta.validate()?;
+        let schedule = NoiseSchedule::new(meta.schedule.clone()).map_err(PolicyError::Config)?;
+        Ok(Self {
+            meta,
+            schedule,
+            unet,
+            device,
+        })
+    }
+
+    /// Load a policy directory (`policy.json` + `model.safetensors`).
+    pub fn load(dir: &Path) -> Result<Self> {
+        let meta_path = dir.join(META_FILE);
+        let text = std::fs::read_to_string(&meta_path).map_err(io_err(&meta_path))?;
+        let meta: PolicyMeta = serde_json::from_str(&text).map_err(|e| PolicyError::Parse {
+            path: meta_path.clone(),
+            msg: e.to_string(),
+        })?;
+        meta.validate()?;
+        let device = Device::flex();
+        let tensors = read_tensor_file(&dir.join(WEIGHTS_FILE))?;
+        let unet = unet_from_tensors(&meta.unet, &tensors, &device)?;
+        Self::new(meta, unet, device)
+    }
+
+    /// Save to a directory (created if needed).
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        save_policy_dir(dir, &self.meta, &self.unet)
+    }
+
+    /// Prediction horizon H.
+    pub fn horizon(&self) -> usize {
+        self.meta.unet.horizon
+    }
+
+    /// Action width A.
+    pub fn action_dim(&self) -> usize {
+        self.meta.unet.action_dim
+    }
+
+    /// Width of one condition row (To · obs_dim).
+    pub fn cond_dim(&self) -> usize {
+        self.meta.unet.cond_dim
+    }
+
+    /// Normalise raw observation histories (B, To · obs_dim) into conditions.
+    pub fn normalize_obs(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        if obs.is_empty() || obs.len() % self.cond_dim() != 0 {
+            return Err(PolicyError::Shape(format!(
+                "observation history has {} values, expected a multiple of {} (To={} x obs_dim={})",
+                obs.len(),
+                self.cond_dim(),
+                self.meta.obs_steps,
+                self.meta.obs_dim
+            )));
+        }
+        check_finite("observation", obs)?;
+        let mut c = obs.to_vec();
+        self.meta
+            .obs_normalizer
+            .tiled(self.meta.obs_steps)
+            .normalize(&mut c);
+        Ok(c)
+    }
+
+    /// Map raw actions (…, A) into the policy's normalised space, in place.
+    pub fn normalize_actions(&self, actions: &mut [f32]) {
+        self.meta.action_normalizer.normalize(actions);
+    }
+
+    /// Map normalised actions (…, A) back to raw units, in place.
+    pub fn unnormalize_actions(&self, actions: &mut [f32]) {
+        self.meta.action_normalizer.unnormalize(actions);
+    }
+
+    /// ε_θ(x, t, cond): `x` (B, H, A) normalised, one timestep per row, `cond` (B, cond_dim)
+    /// normalised → (B, H, A).
+    pub fn predict_noise(&self, x: &[f32], timesteps: &[f32], cond: &[f32]) -> Vec<f32> {
+        let b = timesteps.len();
+        let (h, a) = (self.horizon(), self.action_dim());
+        let xt = Tensor::<3>::from_data(TensorData::new(x.to_vec(), [b, h, a]), &self.device);
+        let ct = Tensor::<2>::from_data(
+            TensorData::new(cond.to_vec(), [b, self.cond_dim()]),
+            &self.device,
+        );
+        self.unet
+            .forward(xt, timesteps, ct)
+            .into_data()
+            .try_to_vec()
+            .expect("f32 output")
+    }
+
+    /// Draw `n` normalised action sequences for each of the B normalised conditions with DDIM
+    /// (`ddim_steps` of the schedule config) → (B · n, H, A), row b·n + j for condition b.
+    pub fn sample_normalized(&self, cond: &[f32], n: usize, rng: &mut impl Rng) -> Vec<f32> {
+        let b = cond.len() / self.cond_dim();
+        let rows = b * n;
+        let per = self.horizon() * self.action_dim();
+        let mut conds = Vec::with_capacity(rows * self.cond_dim());
+        for row in cond.chunks_exact(self.cond_dim()) {
+            for _ in 0..n {
+                conds.extend_from_slice(row);
+            }
+        }
+        let mut x = randn(rng, rows * per);
+        let ts = self.schedule.ddim_timesteps(self.meta.schedule.ddim_steps);
+        for (i, &t) in ts.iter().enumerate() {
+            let eps = self.predict_noise(&x, &vec![t as f32; rows], &conds);
+            x = self.schedule.ddim_step(&x, &eps, t, ts.get(i + 1).copied()).0;
+        }
+        x
+    }
+
+    /// Draw `n` action sequences in raw units for each raw observation history in `obs`
+    /// (B, To · obs_dim) → (B · n, H, A).
+    pub fn sample(&self, obs: &[f32], n: usize, rng: &mut impl Rng) -> Result<Vec<f32>> {
+        let cond = self.normalize_obs(obs)?;
+        let mut x = self.sample_normalized(&cond, n, rng);
+        self.unnormalize_actions(&mut x);
+        Ok(x)
+    }
+}
+
+/// Write `policy.json` and `model.safetensors` for `unet` into `dir`.
+pub fn save_policy_dir(dir: &Path, meta: &PolicyMeta, unet: &ConditionalUnet1d) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let meta_path = dir.join(META_FILE);
+    let text = serde_json::to_string_pretty(meta).expect("meta serialises");
+    std::fs::write(&meta_path, text).map_err(io_err(&meta_path))?;
+    write_tensor_file(&dir.join(WEIGHTS_FILE), &named_tensors(unet), None)
+}

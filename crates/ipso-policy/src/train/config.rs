@@ -1,0 +1,121 @@
+//! Training settings: windows, network size, schedule, optimiser, steps and checkpoints.
+
+use super::optimizer::OptimConfig;
+use crate::config::UnetConfig;
+use crate::schedule::ScheduleConfig;
+use serde::{Deserialize, Serialize};
+
+/// Network size; action and condition widths come from the data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NetworkConfig {
+    /// Channel widths of the down stages.
+    pub down_dims: Vec<usize>,
+    /// Convolution kernel size.
+    pub kernel_size: usize,
+    /// GroupNorm groups.
+    pub n_groups: usize,
+    /// Sinusoidal step-embedding width.
+    pub step_embed_dim: usize,
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        Self {
+            down_dims: vec![64, 128, 256],
+            kernel_size: 5,
+            n_groups: 8,
+            step_embed_dim: 128,
+        }
+    }
+}
+
+/// Everything that defines a training run (one TOML file under `configs/`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Prediction horizon H.
+    pub horizon: usize,
+    /// Observation steps To.
+    pub obs_steps: usize,
+    /// Executed action steps Ta.
+    pub action_steps: usize,
+    /// Network size.
+    pub network: NetworkConfig,
+    /// Noise schedule.
+    pub schedule: ScheduleConfig,
+    /// Optimiser, LR schedule and EMA.
+    pub optim: OptimConfig,
+    /// Total optimisation steps.
+    pub steps: usize,
+    /// Windows per batch.
+    pub batch_size: usize,
+    /// Seed of initialisation, split, batches and noise.
+    pub seed: u64,
+    /// Fraction of episodes held out for validation.
+    pub val_fraction: f64,
+    /// Validation loss every this many steps (0: never).
+    pub val_every: usize,
+    /// Most validation windows used (a fixed, seeded subset).
+    pub val_windows: usize,
+    /// Write a resumable checkpoint every this many steps (0: only at the end).
+    pub checkpoint_every: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            horizon: 16,
+            obs_steps: 2,
+            action_steps: 8,
+            network: NetworkConfig::default(),
+            schedule: ScheduleConfig::default(),
+            optim: OptimConfig::default(),
+            steps: 10_000,
+            batch_size: 256,
+            seed: 0,
+            val_fraction: 0.02,
+            val_every: 500,
+            val_windows: 512,
+            checkpoint_every: 1000,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The U-Net config for data of the given widths.
+    pub fn unet(&self, obs_dim: usize, action_dim: usize) -> UnetConfig {
+        UnetConfig {
+            action_dim,
+            horizon: self.horizon,
+            cond_dim: self.obs_steps * obs_dim,
+            down_dims: self.network.down_dims.clone(),
+            kernel_size: self.network.kernel_size,
+            n_groups: self.network.n_groups,
+            step_embed_dim: self.network.step_embed_dim,
+        }
+    }
+
+    /// Check settings that no network config catches.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.steps == 0 || self.batch_size == 0 {
+            return Err("steps and batch_size must be positive".into());
+        }
+        if !(0.0..1.0).contains(&self.val_fraction) {
+            return Err(format!(
+                "val_fraction must be in [0, 1), got {}",
+                self.val_fraction
+            ));
+        }
+        if self.action_steps == 0 || self.action_steps > self.horizon {
+            return Err(format!(
+                "action_steps {} must be in 1..=horizon ({})",
+                self.action_steps, self.horizon
+            ));
+        }
+        if !(self.optim.lr > 0.0 && self.optim.lr.is_finite()) {
+            return Err(format!("lr must be positive, got {}", self.optim.lr));
+        }
+        Ok(())
+    }
+}

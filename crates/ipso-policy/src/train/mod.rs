@@ -1,0 +1,13 @@
+//! Training a diffusion policy: config, AdamW + schedule + EMA, the loop, checkpoints.
+
+mod config;
+mod optimizer;
+mod params;
+mod run;
+mod trainer;
+
+pub use config::{NetworkConfig, TrainConfig};
+pub use optimizer::{OptimConfig, OptimState};
+pub use params::{param_shapes, param_values, set_params, update_params};
+pub use run::{RunOptions, TrainReport, checkpoint_dir, policy_dir, run_training};
+pub use trainer::Trainer;

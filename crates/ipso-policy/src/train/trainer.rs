@@ -1,0 +1,317 @@
+//! The training loop: seeded batches of noised windows, the noise-prediction MSE, AdamW,
+//! EMA, validation loss, resumable checkpoints.
+//!
+//! Every random draw of step k comes from a generator seeded with (seed, k), so a run resumed
+//! from a checkpoint at step k continues exactly as an uninterrupted run would.
+
+use super::config::TrainConfig;
+use super::optimizer::OptimState;
+use super::params::{param_shapes, param_values, set_params, update_params};
+use crate::error::{PolicyError, Result, check_finite, io_err};
+use crate::policy::{DiffusionPolicy, PolicyMeta, save_policy_dir};
+use crate::schedule::{NoiseSchedule, randn};
+use crate::tensors::{ShapedData, read_tensor_file, write_tensor_file};
+use crate::unet::{ConditionalUnet1d, NamedTensor, reset_parameters};
+use burn::tensor::{Device, Tensor, TensorData};
+use ipso_data::episodes::Episodes;
+use ipso_data::normalizer::MinMaxNormalizer;
+use ipso_data::windows::{WindowDataset, WindowSpec, split_episodes};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Name of the optimiser-state file in a checkpoint directory.
+const STATE_FILE: &str = "train_state.safetensors";
+/// Name of the trainer description in a checkpoint directory.
+const TRAINER_FILE: &str = "trainer.json";
+
+/// What `trainer.json` records.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct TrainerRecord {
+    step: usize,
+    config: TrainConfig,
+}
+
+/// A batch ready for the network.
+struct Batch {
+    noisy: Vec<f32>,
+    noise: Vec<f32>,
+    timesteps: Vec<f32>,
+    cond: Vec<f32>,
+}
+
+/// A training run in progress.
+pub struct Trainer<'a> {
+    cfg: TrainConfig,
+    meta: PolicyMeta,
+    schedule: NoiseSchedule,
+    train: WindowDataset<'a>,
+    val: Option<(WindowDataset<'a>, Vec<usize>)>,
+    model: ConditionalUnet1d,
+    state: OptimState,
+    device: Device,
+}
+
+impl<'a> Trainer<'a> {
+    /// Set up a fresh run on `episodes`; `provenance` is stored in the saved policy.
+    pub fn new(
+        cfg: TrainConfig,
+        episodes: &'a Episodes,
+        provenance: serde_json::Value,
+    ) -> Result<Self> {
+        cfg.validate().map_err(PolicyError::Config)?;
+        episodes.validate()?;
+        let unet_cfg = cfg.unet(episodes.obs_dim, episodes.action_dim);
+        unet_cfg.validate().map_err(PolicyError::Config)?;
+        let schedule = NoiseSchedule::new(cfg.schedule.clone()).map_err(PolicyError::Config)?;
+        let spec = WindowSpec {
+            horizon: cfg.horizon,
+            obs_steps: cfg.obs_steps,
+            action_steps: cfg.action_steps,
+        };
+        let (train_ids, val_ids) =
+            split_episodes(episodes.num_episodes(), cfg.val_fraction, cfg.seed);
+        let train = WindowDataset::new(episodes, &train_ids, spec)?;
+        let val = if val_ids.is_empty() {
+            None
+        } else {
+            let ds = WindowDataset::new(episodes, &val_ids, spec)?;
+            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0f_7a1);
+            let n = ds.len().min(cfg.val_windows.max(1));
+            let picks = (0..n).map(|_| rng.random_range(0..ds.len())).collect();
+            Some((ds, picks))
+        };
+        let obs_normalizer = MinMaxNormalizer::fit(&episodes.obs, episodes.obs_dim)
+            .map_err(|e| PolicyError::Config(format!("observations: {e}")))?;
+        let action_normalizer = MinMaxNormalizer::fit(&episodes.actions, episodes.action_dim)
+            .map_err(|e| PolicyError::Config(format!("actions: {e}")))?;
+        let meta = PolicyMeta {
+            unet: unet_cfg.clone(),
+            schedule: cfg.schedule.clone(),
+            obs_dim: episodes.obs_dim,
+            obs_steps: cfg.obs_steps,
+            action_steps: cfg.action_steps,
+            obs_normalizer,
+            action_normalizer,
+            train_step: 0,
+            provenance,
+        };
+        meta.validate()?;
+        let device = Device::flex().autodiff();
+        let model = reset_parameters(ConditionalUnet1d::new(&unet_cfg, &device), cfg.seed);
+        let state = OptimState::new(&param_values(&model));
+        Ok(Self {
+            cfg,
+            meta,
+            schedule,
+            train,
+            val,
+            model,
+            state,
+            device,
+        })
+    }
+
+    /// Completed optimisation steps.
+    pub fn step(&self) -> usize {
+        self.state.step
+    }
+
+    /// The run's settings.
+    pub fn config(&self) -> &TrainConfig {
+        &self.cfg
+    }
+
+    /// Number of training windows.
+    pub fn num_train_windows(&self) -> usize {
+        self.train.len()
+    }
+
+    /// Current raw (non-EMA) parameters in visit order.
+    pub fn raw_params(&self) -> Vec<Vec<f32>> {
+        param_values(&self.model)
+    }
+
+    fn make_batch(&self, ds: &WindowDataset<'_>, picks: &[usize], rng: &mut ChaCha8Rng) -> Batch {
+        let (mut cond, mut actions) = (Vec::new(), Vec::new());
+        for &i in picks {
+            ds.push_window(i, &mut cond, &mut actions);
+        }
+        self.meta
+            .obs_normalizer
+            .tiled(self.cfg.obs_steps)
+            .normalize(&mut cond);
+        self.meta.action_normalizer.normalize(&mut actions);
+        let noise = randn(rng, actions.len());
+        let t: Vec<usize> = picks
+            .iter()
+            .map(|_| rng.random_range(0..self.schedule.num_train_steps()))
+            .collect();
+        let noisy = self.schedule.add_noise(&actions, &noise, &t);
+        Batch {
+            noisy,
+            noise,
+            timesteps: t.iter().map(|&v| v as f32).collect(),
+            cond,
+        }
+    }
+
+    fn loss(&self, model: &ConditionalUnet1d, b: &Batch) -> Result<Tensor<1>> {
+        for (what, v) in [("training batch (actions)", &b.noisy), ("training batch (observations)", &b.cond)] {
+            check_finite(what, v)?;
+        }
+        let n = b.timesteps.len();
+        let (h, a) = (self.meta.unet.horizon, self.meta.unet.action_dim);
+        let x = Tensor::<3>::from_data(TensorData::new(b.noisy.clone(), [n, h, a]), &self.device);
+        let eps = Tensor::<3>::from_data(TensorData::new(b.noise.clone(), [n, h, a]), &self.device);
+        let c = Tensor::<2>::from_data(
+            TensorData::new(b.cond.clone(), [n, self.meta.unet.cond_dim]),
+            &self.device,
+        );
+        let diff = model.forward(x, &b.timesteps, c) - eps;
+        Ok((diff.clone() * diff).mean())
+    }
+
+    /// One optimisation step; returns the batch loss.
+    pub fn train_step(&mut self) -> Result<f32> {
+        let step = self.state.step;
+        let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
+        rng.set_stream(step as u64 + 1);
+        let picks: Vec<usize> = (0..self.cfg.batch_size)
+            .map(|_| rng.random_range(0..self.train.len()))
+            .collect();
+        let batch = self.make_batch(&self.train, &picks, &mut rng);
+        let loss = self.loss(&self.model, &batch)?;
+        let value: f32 = loss.to_data().try_to_vec::<f32>().expect("f32 loss")[0];
+        if !value.is_finite() {
+            return Err(PolicyError::NonFinite(format!(
+                "training loss at step {step} ({value})"
+            )));
+        }
+        let grads = loss.backward();
+        let lr = self.cfg.optim.lr_at(step, self.cfg.steps);
+        let decay = self.cfg.optim.ema_decay(step);
+        let optim = self.cfg.optim.clone();
+        let state = &mut self.state;
+        self.model = update_params(self.model.clone(), &grads, |i, p, g| {
+            state.adamw(&optim, i, lr, p, g);
+            state.ema_update(i, decay, p);
+        });
+        self.state.step += 1;
+        Ok(value)
+    }
+
+    /// Mean noise-prediction loss of the EMA weights on the fixed validation windows.
+    pub fn val_loss(&self) -> Option<f32> {
+        let (ds, picks) = self.val.as_ref()?;
+        let model = set_params(self.model.clone(), &self.state.ema);
+        let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
+        let (mut total, mut count) = (0.0f64, 0usize);
+        for chunk in picks.chunks(self.cfg.batch_size.max(1)) {
+            let b = self.make_batch(ds, chunk, &mut rng);
+            let l = self.loss(&model, &b).ok()?;
+            let v = l.to_data().try_to_vec::<f32>().ok()?[0] as f64;
+            total += v * chunk.len() as f64;
+            count += chunk.len();
+        }
+        Some((total / count.max(1) as f64) as f32)
+    }
+
+    /// The policy with the EMA weights, on the inference device.
+    pub fn ema_policy(&self) -> Result<DiffusionPolicy> {
+        let device = Device::flex();
+        let unet = set_params(ConditionalUnet1d::new(&self.meta.unet, &device), &self.state.ema);
+        let mut meta = self.meta.clone();
+        meta.train_step = self.state.step;
+        DiffusionPolicy::new(meta, unet, device)
+    }
+
+    /// Write a resumable checkpoint (EMA policy + raw weights + optimiser state) to `dir`,
+    /// replacing any previous one atomically.
+    pub fn save_checkpoint(&self, dir: &Path) -> Result<()> {
+        let tmp = dir.with_extension("tmp");
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(io_err(&tmp))?;
+        }
+        let policy = self.ema_policy()?;
+        save_policy_dir(&tmp, &policy.meta, &policy.unet)?;
+        let shapes = param_shapes(&self.model);
+        let raw = param_values(&self.model);
+        let mut tensors = Vec::new();
+        for (kind, values) in [
+            ("param", &raw),
+            ("m", &self.state.m),
+            ("v", &self.state.v),
+            ("ema", &self.state.ema),
+        ] {
+            for (i, v) in values.iter().enumerate() {
+                tensors.push(NamedTensor {
+                    name: format!("{kind}.{i:04}"),
+                    shape: shapes[i].clone(),
+                    data: v.clone(),
+                });
+            }
+        }
+        write_tensor_file(&tmp.join(STATE_FILE), &tensors, None)?;
+        let record = TrainerRecord {
+            step: self.state.step,
+            config: self.cfg.clone(),
+        };
+        let path = tmp.join(TRAINER_FILE);
+        std::fs::write(&path, serde_json::to_string_pretty(&record).expect("serialises"))
+            .map_err(io_err(&path))?;
+        if dir.exists() {
+            std::fs::remove_dir_all(dir).map_err(io_err(dir))?;
+        }
+        std::fs::rename(&tmp, dir).map_err(io_err(dir))
+    }
+
+    /// Restore weights, optimiser state and step from a checkpoint written by
+    /// [`Self::save_checkpoint`] with the same config.
+    pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
+        let path = dir.join(TRAINER_FILE);
+        let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
+        let record: TrainerRecord = serde_json::from_str(&text).map_err(|e| PolicyError::Parse {
+            path: path.clone(),
+            msg: e.to_string(),
+        })?;
+        if record.config != self.cfg {
+            return Err(PolicyError::Config(format!(
+                "{}: the checkpoint was written with another training config; resume needs the same one",
+                path.display()
+            )));
+        }
+        let tensors = read_tensor_file(&dir.join(STATE_FILE))?;
+        let shapes = param_shapes(&self.model);
+        let take = |kind: &str| -> Result<Vec<Vec<f32>>> {
+            shapes
+                .iter()
+                .enumerate()
+                .map(|(i, s)| {
+                    let name = format!("{kind}.{i:04}");
+                    let (shape, data): &ShapedData = tensors
+                        .get(&name)
+                        .ok_or_else(|| PolicyError::MissingTensor(name.clone()))?;
+                    if shape != s {
+                        return Err(PolicyError::ShapeMismatch {
+                            name,
+                            expected: s.clone(),
+                            found: shape.clone(),
+                        });
+                    }
+                    Ok(data.clone())
+                })
+                .collect()
+        };
+        let raw = take("param")?;
+        self.state = OptimState {
+            m: take("m")?,
+            v: take("v")?,
+            ema: take("ema")?,
+            step: record.step,
+        };
+        self.model = set_params(self.model.clone(), &raw);
+        Ok(())
+    }
+}

@@ -1,0 +1,133 @@
+//! Training end to end: exact resume, and a bimodal toy task whose samples cover both modes
+//! without averaging them.
+
+use ipso_data::episodes::Episodes;
+use ipso_policy::train::{NetworkConfig, RunOptions, TrainConfig, Trainer, run_training};
+use ipso_policy::{DiffusionPolicy, train::OptimConfig};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const H: usize = 16;
+
+/// Episodes of exactly H steps from the same observation: the 2-D path curves left (y < 0) or
+/// right (y > 0), alternately, with a little noise. One window per episode.
+fn bimodal(n: usize, seed: u64) -> Episodes {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut obs, mut act, mut ends) = (vec![], vec![], vec![]);
+    for e in 0..n {
+        let side = if e % 2 == 0 { 1.0 } else { -1.0 };
+        let amp = side * (1.0 + rng.random_range(-0.1f32..0.1));
+        for k in 0..H {
+            let s = k as f32 / (H - 1) as f32;
+            obs.extend([0.0, 0.0]);
+            act.extend([s, amp * s * s]);
+        }
+        ends.push((e + 1) * H);
+    }
+    Episodes::new(2, 2, obs, act, ends).unwrap()
+}
+
+fn small_config(steps: usize) -> TrainConfig {
+    TrainConfig {
+        horizon: H,
+        obs_steps: 1,
+        action_steps: 1,
+        network: NetworkConfig {
+            down_dims: vec![32, 64],
+            kernel_size: 5,
+            n_groups: 8,
+            step_embed_dim: 32,
+        },
+        optim: OptimConfig {
+            lr: 1e-3,
+            warmup_steps: 50,
+            ..OptimConfig::default()
+        },
+        steps,
+        batch_size: 64,
+        seed: 1,
+        val_fraction: 0.05,
+        val_every: 0,
+        checkpoint_every: 0,
+        ..TrainConfig::default()
+    }
+}
+
+fn opts(dir: &std::path::Path, stop_at: Option<usize>, resume: bool) -> RunOptions {
+    RunOptions {
+        out_dir: dir.to_path_buf(),
+        resume,
+        progress: false,
+        stop_at,
+    }
+}
+
+#[test]
+fn resumed_run_equals_uninterrupted_run() {
+    let data = bimodal(20, 0);
+    let mut cfg = small_config(8);
+    cfg.network.down_dims = vec![8, 16];
+    cfg.network.step_embed_dim = 8;
+    let tmp = std::env::temp_dir().join(format!("ipso-resume-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+
+    let mut full = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    run_training(&mut full, &opts(&tmp.join("full"), None, false)).unwrap();
+
+    let mut first = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    let r = run_training(&mut first, &opts(&tmp.join("split"), Some(4), false)).unwrap();
+    assert_eq!((r.step, r.finished), (4, false));
+    // Without --resume an existing checkpoint is refused.
+    let mut again = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    assert!(run_training(&mut again, &opts(&tmp.join("split"), None, false)).is_err());
+    let mut second = Trainer::new(cfg, &data, serde_json::Value::Null).unwrap();
+    let r = run_training(&mut second, &opts(&tmp.join("split"), None, true)).unwrap();
+    assert_eq!((r.step, r.steps_run, r.finished), (8, 4, true));
+
+    let (a, b) = (full.raw_params(), second.raw_params());
+    let worst = a
+        .iter()
+        .flatten()
+        .zip(b.iter().flatten())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst <= 1e-6, "resumed weights differ by {worst}");
+    // The saved EMA policies agree too.
+    let pa = DiffusionPolicy::load(&tmp.join("full/policy")).unwrap();
+    let pb = DiffusionPolicy::load(&tmp.join("split/policy")).unwrap();
+    let x = vec![0.1f32; H * 2];
+    let c = vec![0.0f32; 2];
+    let (ea, eb) = (pa.predict_noise(&x, &[5.0], &c), pb.predict_noise(&x, &[5.0], &c));
+    assert!(ea.iter().zip(&eb).all(|(u, v)| (u - v).abs() <= 1e-6));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn learns_both_modes_of_a_bimodal_task() {
+    let data = bimodal(64, 0);
+    let cfg = small_config(1500);
+    let tmp = std::env::temp_dir().join(format!("ipso-bimodal-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let mut trainer = Trainer::new(cfg, &data, serde_json::Value::Null).unwrap();
+    let report = run_training(&mut trainer, &opts(&tmp, None, false)).unwrap();
+    println!("trained: {report:?}");
+    let policy = trainer.ema_policy().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let samples = policy.sample(&[0.0, 0.0], 200, &mut rng).unwrap();
+    let (mut left, mut right, mut middle) = (0, 0, 0);
+    for seq in samples.chunks_exact(H * 2) {
+        // Final lateral offset: ±1 for the modes, 0 for their average.
+        let y_end = seq[(H - 1) * 2 + 1];
+        if y_end > 0.5 {
+            right += 1;
+        } else if y_end < -0.5 {
+            left += 1;
+        } else {
+            middle += 1;
+        }
+    }
+    println!("left {left}, right {right}, between {middle} of 200");
+    assert!(left >= 50 && right >= 50, "left {left}, right {right}");
+    assert!(middle <= 10, "{middle} samples between the modes");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
