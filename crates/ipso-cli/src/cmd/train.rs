@@ -1,17 +1,96 @@
-//! `ipso train`: train a diffusion policy from a TOML config.
+//! `ipso train`: train a diffusion policy from a TOML config (see `configs/`).
 
-use anyhow::{Result, bail};
+use super::datasets::{DataSpec, load_episodes};
+use anyhow::{Context, Result};
 use clap::Args;
+use ipso_policy::train::{RunOptions, TrainConfig, Trainer, policy_dir, run_training};
+use serde::Deserialize;
+use std::io::IsTerminal;
+use std::path::PathBuf;
 
 /// Arguments of `ipso train`.
 #[derive(Args)]
 pub struct TrainArgs {
     /// The TOML training config.
     #[arg(long)]
-    pub config: std::path::PathBuf,
+    pub config: PathBuf,
+    /// Continue the run in the output directory from its last checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Stop (with a checkpoint) once this many total steps are done; resume later.
+    #[arg(long)]
+    pub stop_at: Option<usize>,
+    /// Override the config's output directory.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// A training config file: where to write, what data, how to train.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainFile {
+    /// Output directory (`checkpoint/`, `policy/`, `train_log.jsonl`).
+    pub out: PathBuf,
+    /// The demonstrations.
+    pub data: DataSpec,
+    /// Training settings.
+    pub train: TrainConfig,
+}
+
+/// Read and parse a training config.
+pub fn read_train_file(path: &std::path::Path) -> Result<(TrainFile, String)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read config {}", path.display()))?;
+    let file: TrainFile =
+        toml::from_str(&text).with_context(|| format!("invalid config {}", path.display()))?;
+    Ok((file, text))
 }
 
 /// Train a policy.
-pub fn run(_a: TrainArgs) -> Result<()> {
-    bail!("training is not wired yet")
+pub fn run(a: TrainArgs) -> Result<()> {
+    let (file, text) = read_train_file(&a.config)?;
+    let out = a.out.clone().unwrap_or(file.out.clone());
+    let episodes = load_episodes(&file.data)?;
+    eprintln!(
+        "data: {} episodes, {} steps, obs {} / action {} per step",
+        episodes.num_episodes(),
+        episodes.len(),
+        episodes.obs_dim,
+        episodes.action_dim
+    );
+    let provenance = serde_json::json!({
+        "config_file": a.config.display().to_string(),
+        "config": text,
+        "data": file.data,
+        "episodes": episodes.num_episodes(),
+        "steps": episodes.len(),
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+    });
+    let mut trainer = Trainer::new(file.train, &episodes, provenance)?;
+    eprintln!(
+        "training {} steps on {} windows -> {}",
+        trainer.config().steps,
+        trainer.num_train_windows(),
+        out.display()
+    );
+    let report = run_training(
+        &mut trainer,
+        &RunOptions {
+            out_dir: out.clone(),
+            resume: a.resume,
+            progress: std::io::stderr().is_terminal(),
+            stop_at: a.stop_at,
+        },
+    )?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    if report.finished {
+        eprintln!("policy written to {}", policy_dir(&out).display());
+    } else {
+        eprintln!(
+            "stopped at step {}; continue with: ipso train --config {} --resume",
+            report.step,
+            a.config.display()
+        );
+    }
+    Ok(())
 }
