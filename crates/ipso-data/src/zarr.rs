@@ -1,1 +1,357 @@
-//! Reading and writing Zarr v2 arrays.
+//! Reading and writing Zarr v2 arrays (through the `zarrs` crate): any numeric dtype read as
+//! `f32` or `i64`, arrays written as Zarr v2 (blosc + zstd, byte shuffle) with their groups.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use thiserror::Error;
+use zarrs::array::data_type::{
+    Float32DataType, Float64DataType, Int8DataType, Int16DataType, Int32DataType, Int64DataType,
+    UInt8DataType, UInt16DataType, UInt32DataType, UInt64DataType,
+};
+use zarrs::array::{Array as ZArray, ArrayMetadata, ArrayMetadataV2};
+use zarrs::filesystem::FilesystemStore;
+use zarrs::group::{Group, GroupMetadata};
+use zarrs::metadata::v2::GroupMetadataV2;
+
+/// An n-dimensional array, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Array<T> {
+    /// Length of each dimension.
+    pub shape: Vec<usize>,
+    /// Elements in row-major (C) order; `data.len()` is the product of `shape`.
+    pub data: Vec<T>,
+}
+
+impl<T> Array<T> {
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    /// True when the array holds no element.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+}
+
+/// Errors raised while reading or writing a Zarr store; each names the store and the array.
+#[derive(Debug, Error)]
+pub enum ZarrError {
+    /// The store folder does not exist.
+    #[error("zarr store {store} does not exist (or is not a folder)")]
+    MissingStore {
+        /// Store path.
+        store: PathBuf,
+    },
+    /// The array has no `.zarray` (or `zarr.json`) in the store.
+    #[error("zarr store {store} has no array {array:?}")]
+    MissingArray {
+        /// Store path.
+        store: PathBuf,
+        /// Array name inside the store.
+        array: String,
+    },
+    /// The array metadata could not be parsed or describes an unsupported array.
+    #[error("zarr array {array:?} in {store} has bad or unsupported metadata: {reason}")]
+    BadMetadata {
+        /// Store path.
+        store: PathBuf,
+        /// Array name inside the store.
+        array: String,
+        /// What was wrong.
+        reason: String,
+    },
+    /// The array's dtype cannot be converted to the requested element type.
+    #[error("zarr array {array:?} in {store} has dtype {dtype}, which cannot be read as {wanted}")]
+    UnsupportedDtype {
+        /// Store path.
+        store: PathBuf,
+        /// Array name inside the store.
+        array: String,
+        /// The dtype found.
+        dtype: String,
+        /// The element type asked for.
+        wanted: &'static str,
+    },
+    /// Chunk data could not be read or decoded.
+    #[error("zarr array {array:?} in {store}: cannot read data: {reason}")]
+    Read {
+        /// Store path.
+        store: PathBuf,
+        /// Array name inside the store.
+        array: String,
+        /// What failed.
+        reason: String,
+    },
+    /// Data could not be written.
+    #[error("zarr array {array:?} in {store}: cannot write: {reason}")]
+    Write {
+        /// Store path.
+        store: PathBuf,
+        /// Array name inside the store.
+        array: String,
+        /// What failed.
+        reason: String,
+    },
+    /// The array name is empty or contains `..`.
+    #[error("invalid zarr array name {array:?} (want a path like \"data/state\")")]
+    BadName {
+        /// The offending name.
+        array: String,
+    },
+    /// `data.len()` does not match the product of `shape`.
+    #[error(
+        "cannot write zarr array {array:?} in {store}: {len} values do not fill shape {shape:?}"
+    )]
+    ShapeMismatch {
+        /// Store path.
+        store: PathBuf,
+        /// Array name inside the store.
+        array: String,
+        /// Number of values given.
+        len: usize,
+        /// Shape given.
+        shape: Vec<usize>,
+    },
+}
+
+/// Normalise a user name like "data/state" or "/data/state" into a zarrs node path.
+fn node_path(name: &str) -> Result<String, ZarrError> {
+    let trimmed = name.trim_matches('/');
+    let bad = trimmed.is_empty() || trimmed.split('/').any(|p| p.is_empty() || p == "..");
+    if bad {
+        return Err(ZarrError::BadName {
+            array: name.to_string(),
+        });
+    }
+    Ok(format!("/{trimmed}"))
+}
+
+/// Open an existing array in a store.
+fn open(store: &Path, name: &str) -> Result<ZArray<FilesystemStore>, ZarrError> {
+    let path = node_path(name)?;
+    if !store.is_dir() {
+        return Err(ZarrError::MissingStore {
+            store: store.to_path_buf(),
+        });
+    }
+    let rel = path.trim_start_matches('/');
+    let dir = store.join(rel);
+    if !dir.join(".zarray").is_file() && !dir.join("zarr.json").is_file() {
+        return Err(ZarrError::MissingArray {
+            store: store.to_path_buf(),
+            array: name.to_string(),
+        });
+    }
+    let fs = FilesystemStore::new(store).map_err(|e| ZarrError::Read {
+        store: store.to_path_buf(),
+        array: name.to_string(),
+        reason: e.to_string(),
+    })?;
+    ZArray::open(Arc::new(fs), &path).map_err(|e| ZarrError::BadMetadata {
+        store: store.to_path_buf(),
+        array: name.to_string(),
+        reason: e.to_string(),
+    })
+}
+
+/// Read every element of `array` as `T`, then convert each with `f`.
+fn retrieve<T, U>(
+    arr: &ZArray<FilesystemStore>,
+    store: &Path,
+    name: &str,
+    f: impl Fn(T) -> U,
+) -> Result<Vec<U>, ZarrError>
+where
+    T: zarrs::array::ElementOwned,
+{
+    let v: Vec<T> = arr
+        .retrieve_array_subset(&arr.subset_all())
+        .map_err(|e| ZarrError::Read {
+            store: store.to_path_buf(),
+            array: name.to_string(),
+            reason: e.to_string(),
+        })?;
+    Ok(v.into_iter().map(f).collect())
+}
+
+/// Shape of an opened array as `usize`s.
+fn shape_of(arr: &ZArray<FilesystemStore>) -> Vec<usize> {
+    arr.shape().iter().map(|&d| d as usize).collect()
+}
+
+/// Read an array, converting any numeric dtype (floats, signed and unsigned ints) to `f32`.
+pub fn read_f32(store: &Path, name: &str) -> Result<Array<f32>, ZarrError> {
+    let arr = open(store, name)?;
+    let dt = arr.data_type();
+    let data = if dt.is::<Float32DataType>() {
+        retrieve::<f32, f32>(&arr, store, name, |x| x)?
+    } else if dt.is::<Float64DataType>() {
+        retrieve::<f64, f32>(&arr, store, name, |x| x as f32)?
+    } else if dt.is::<Int8DataType>() {
+        retrieve::<i8, f32>(&arr, store, name, f32::from)?
+    } else if dt.is::<Int16DataType>() {
+        retrieve::<i16, f32>(&arr, store, name, f32::from)?
+    } else if dt.is::<Int32DataType>() {
+        retrieve::<i32, f32>(&arr, store, name, |x| x as f32)?
+    } else if dt.is::<Int64DataType>() {
+        retrieve::<i64, f32>(&arr, store, name, |x| x as f32)?
+    } else if dt.is::<UInt8DataType>() {
+        retrieve::<u8, f32>(&arr, store, name, f32::from)?
+    } else if dt.is::<UInt16DataType>() {
+        retrieve::<u16, f32>(&arr, store, name, f32::from)?
+    } else if dt.is::<UInt32DataType>() {
+        retrieve::<u32, f32>(&arr, store, name, |x| x as f32)?
+    } else if dt.is::<UInt64DataType>() {
+        retrieve::<u64, f32>(&arr, store, name, |x| x as f32)?
+    } else {
+        return Err(unsupported(store, name, &arr, "f32"));
+    };
+    Ok(Array {
+        shape: shape_of(&arr),
+        data,
+    })
+}
+
+/// Read an integer array (any signed or unsigned int dtype) as `i64`.
+pub fn read_i64(store: &Path, name: &str) -> Result<Array<i64>, ZarrError> {
+    let arr = open(store, name)?;
+    let dt = arr.data_type();
+    let data = if dt.is::<Int64DataType>() {
+        retrieve::<i64, i64>(&arr, store, name, |x| x)?
+    } else if dt.is::<Int32DataType>() {
+        retrieve::<i32, i64>(&arr, store, name, i64::from)?
+    } else if dt.is::<Int16DataType>() {
+        retrieve::<i16, i64>(&arr, store, name, i64::from)?
+    } else if dt.is::<Int8DataType>() {
+        retrieve::<i8, i64>(&arr, store, name, i64::from)?
+    } else if dt.is::<UInt8DataType>() {
+        retrieve::<u8, i64>(&arr, store, name, i64::from)?
+    } else if dt.is::<UInt16DataType>() {
+        retrieve::<u16, i64>(&arr, store, name, i64::from)?
+    } else if dt.is::<UInt32DataType>() {
+        retrieve::<u32, i64>(&arr, store, name, i64::from)?
+    } else if dt.is::<UInt64DataType>() {
+        let v = retrieve::<u64, u64>(&arr, store, name, |x| x)?;
+        v.into_iter()
+            .map(|x| i64::try_from(x).map_err(|_| overflow(store, name, x)))
+            .collect::<Result<Vec<_>, _>>()?
+    } else {
+        return Err(unsupported(store, name, &arr, "i64"));
+    };
+    Ok(Array {
+        shape: shape_of(&arr),
+        data,
+    })
+}
+
+/// A u64 value too large for i64.
+fn overflow(store: &Path, name: &str, x: u64) -> ZarrError {
+    ZarrError::Read {
+        store: store.to_path_buf(),
+        array: name.to_string(),
+        reason: format!("value {x} does not fit in i64"),
+    }
+}
+
+/// The dtype error for an opened array.
+fn unsupported(
+    store: &Path,
+    name: &str,
+    arr: &ZArray<FilesystemStore>,
+    wanted: &'static str,
+) -> ZarrError {
+    ZarrError::UnsupportedDtype {
+        store: store.to_path_buf(),
+        array: name.to_string(),
+        dtype: format!("{:?}", arr.data_type()),
+        wanted,
+    }
+}
+
+/// Write an `f32` array as Zarr v2 (`<f4`), creating the store and parent groups.
+pub fn write_f32(store: &Path, name: &str, data: &[f32], shape: &[usize]) -> Result<(), ZarrError> {
+    write(store, name, data, shape, "<f4", "0.0")
+}
+
+/// Write an `i64` array as Zarr v2 (`<i8`), creating the store and parent groups.
+pub fn write_i64(store: &Path, name: &str, data: &[i64], shape: &[usize]) -> Result<(), ZarrError> {
+    write(store, name, data, shape, "<i8", "0")
+}
+
+/// Chunk length along the first axis: about 1 MiB per chunk, whole array when small.
+fn chunk_shape(shape: &[usize], elem_bytes: usize) -> Vec<usize> {
+    let row: usize = shape.iter().skip(1).product::<usize>().max(1) * elem_bytes;
+    let rows = (1 << 20) / row.max(1);
+    let mut c: Vec<usize> = shape.iter().map(|&d| d.max(1)).collect();
+    if let Some(first) = c.first_mut() {
+        *first = (*first).min(rows.max(1));
+    }
+    c
+}
+
+/// Shared writer: group metadata for every parent, then array metadata and chunks.
+fn write<T: zarrs::array::Element>(
+    store: &Path,
+    name: &str,
+    data: &[T],
+    shape: &[usize],
+    dtype: &str,
+    fill: &str,
+) -> Result<(), ZarrError> {
+    let path = node_path(name)?;
+    let werr = |reason: String| ZarrError::Write {
+        store: store.to_path_buf(),
+        array: name.to_string(),
+        reason,
+    };
+    let n: usize = shape.iter().product();
+    if n != data.len() {
+        return Err(ZarrError::ShapeMismatch {
+            store: store.to_path_buf(),
+            array: name.to_string(),
+            len: data.len(),
+            shape: shape.to_vec(),
+        });
+    }
+    std::fs::create_dir_all(store).map_err(|e| werr(e.to_string()))?;
+    // Replace an existing array whole, so no stale chunk of an older shape survives.
+    let dir = store.join(path.trim_start_matches('/'));
+    if dir.join(".zgroup").is_file() {
+        return Err(werr("a group already exists at this path".into()));
+    }
+    if dir.join(".zarray").is_file() {
+        std::fs::remove_dir_all(&dir).map_err(|e| werr(e.to_string()))?;
+    }
+    let fs = Arc::new(FilesystemStore::new(store).map_err(|e| werr(e.to_string()))?);
+    // Groups: the root and each parent of the array (Zarr v2 `.zgroup`).
+    let parts: Vec<&str> = path.trim_start_matches('/').split('/').collect();
+    for depth in 0..parts.len() {
+        let gpath = format!("/{}", parts[..depth].join("/"));
+        let meta = GroupMetadata::V2(GroupMetadataV2::default());
+        let g = Group::new_with_metadata(fs.clone(), &gpath, meta)
+            .map_err(|e| werr(e.to_string()))?;
+        g.store_metadata().map_err(|e| werr(e.to_string()))?;
+    }
+    let meta_json = serde_json::json!({
+        "zarr_format": 2,
+        "shape": shape,
+        "chunks": chunk_shape(shape, std::mem::size_of::<T>()),
+        "dtype": dtype,
+        "compressor": {"id": "blosc", "cname": "zstd", "clevel": 5, "shuffle": 1, "blocksize": 0},
+        "fill_value": serde_json::from_str::<serde_json::Value>(fill).unwrap_or_default(),
+        "order": "C",
+        "filters": null,
+    });
+    let meta: ArrayMetadataV2 =
+        serde_json::from_value(meta_json).map_err(|e| werr(format!("metadata: {e}")))?;
+    let arr = ZArray::new_with_metadata(fs, &path, ArrayMetadata::V2(meta))
+        .map_err(|e| werr(e.to_string()))?;
+    arr.store_metadata().map_err(|e| werr(e.to_string()))?;
+    if n > 0 {
+        arr.store_array_subset(&arr.subset_all(), data)
+            .map_err(|e| werr(e.to_string()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,128 @@
+//! Zarr v2 reader/writer: round trips, error cases, and (with IPSO_DATA_DIR) the real store.
+
+use std::path::{Path, PathBuf};
+
+use ipso_data::zarr::{ZarrError, read_f32, read_i64, write_f32, write_i64};
+
+/// A fresh, empty folder under the system temp dir, unique to this test.
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ipso-zarr-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn f32_and_i64_round_trip_with_groups() {
+    let store = scratch("rt").join("demo.zarr");
+    let data: Vec<f32> = (0..(7 * 3 * 2)).map(|i| i as f32 * 0.5 - 3.25).collect();
+    write_f32(&store, "data/obs", &data, &[7, 3, 2]).unwrap();
+    let ends = vec![3i64, 5, 7];
+    write_i64(&store, "meta/episode_ends", &ends, &[3]).unwrap();
+
+    let back = read_f32(&store, "data/obs").unwrap();
+    assert_eq!(back.shape, vec![7, 3, 2]);
+    assert_eq!(back.data, data);
+    let e = read_i64(&store, "meta/episode_ends").unwrap();
+    assert_eq!(e.shape, vec![3]);
+    assert_eq!(e.data, ends);
+    // Integers are readable as f32 too.
+    assert_eq!(read_f32(&store, "meta/episode_ends").unwrap().data, vec![3.0, 5.0, 7.0]);
+    // Zarr v2 layout, groups included, as Python zarr expects.
+    assert!(store.join(".zgroup").is_file());
+    assert!(store.join("data/.zgroup").is_file());
+    assert!(store.join("meta/.zgroup").is_file());
+    let meta = std::fs::read_to_string(store.join("data/obs/.zarray")).unwrap();
+    let meta: serde_json::Value = serde_json::from_str(&meta).unwrap();
+    assert_eq!(meta["zarr_format"], 2);
+    assert_eq!(meta["dtype"], "<f4");
+    // Overwriting with a different shape replaces the array.
+    write_f32(&store, "data/obs", &[1.0, 2.0], &[2]).unwrap();
+    let back = read_f32(&store, "data/obs").unwrap();
+    assert_eq!((back.shape, back.data), (vec![2], vec![1.0, 2.0]));
+}
+
+#[test]
+fn large_array_spans_several_chunks() {
+    let store = scratch("big").join("big.zarr");
+    let n = 300_000usize; // > 1 MiB of f32 → several chunks
+    let data: Vec<f32> = (0..n * 2).map(|i| (i % 977) as f32).collect();
+    write_f32(&store, "data/x", &data, &[n, 2]).unwrap();
+    let back = read_f32(&store, "data/x").unwrap();
+    assert_eq!(back.shape, vec![n, 2]);
+    assert!(back.data == data);
+}
+
+#[test]
+fn missing_store_is_a_clear_error() {
+    let store = scratch("none").join("absent.zarr");
+    let err = read_f32(&store, "data/state").unwrap_err();
+    assert!(matches!(err, ZarrError::MissingStore { .. }), "{err}");
+    assert!(err.to_string().contains("absent.zarr"));
+}
+
+#[test]
+fn missing_array_is_a_clear_error() {
+    let store = scratch("miss").join("s.zarr");
+    write_i64(&store, "meta/episode_ends", &[1], &[1]).unwrap();
+    let err = read_f32(&store, "data/state").unwrap_err();
+    assert!(matches!(err, ZarrError::MissingArray { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(msg.contains("data/state") && msg.contains("s.zarr"), "{msg}");
+}
+
+#[test]
+fn corrupt_metadata_is_a_clear_error() {
+    let store = scratch("bad").join("s.zarr");
+    write_f32(&store, "data/state", &[1.0; 4], &[2, 2]).unwrap();
+    std::fs::write(store.join("data/state/.zarray"), "{ not json").unwrap();
+    let err = read_f32(&store, "data/state").unwrap_err();
+    assert!(matches!(err, ZarrError::BadMetadata { .. }), "{err}");
+    assert!(err.to_string().contains("data/state"));
+}
+
+#[test]
+fn corrupt_chunk_is_a_read_error() {
+    let store = scratch("chunk").join("s.zarr");
+    write_f32(&store, "data/state", &[1.0; 4], &[2, 2]).unwrap();
+    std::fs::write(store.join("data/state/0.0"), b"garbage bytes").unwrap();
+    let err = read_f32(&store, "data/state").unwrap_err();
+    assert!(matches!(err, ZarrError::Read { .. }), "{err}");
+}
+
+#[test]
+fn float_array_is_not_read_as_i64() {
+    let store = scratch("dtype").join("s.zarr");
+    write_f32(&store, "x", &[1.5], &[1]).unwrap();
+    let err = read_i64(&store, "x").unwrap_err();
+    assert!(matches!(err, ZarrError::UnsupportedDtype { .. }), "{err}");
+}
+
+#[test]
+fn bad_names_and_shapes_are_rejected() {
+    let store = scratch("names").join("s.zarr");
+    assert!(matches!(write_f32(&store, "", &[], &[0]), Err(ZarrError::BadName { .. })));
+    assert!(matches!(read_f32(&store, "../etc"), Err(ZarrError::BadName { .. })));
+    let err = write_f32(&store, "x", &[1.0, 2.0, 3.0], &[2, 2]).unwrap_err();
+    assert!(matches!(err, ZarrError::ShapeMismatch { .. }), "{err}");
+}
+
+/// The real PushT store, when IPSO_DATA_DIR points at the data folder.
+fn pusht_store() -> Option<PathBuf> {
+    let dir = std::env::var_os("IPSO_DATA_DIR")?;
+    Some(Path::new(&dir).join("pusht/pusht_cchi_v7_replay.zarr"))
+}
+
+#[test]
+#[ignore = "needs the PushT dataset: set IPSO_DATA_DIR"]
+fn reads_the_real_pusht_store() {
+    let store = pusht_store().expect("set IPSO_DATA_DIR");
+    let ends = read_i64(&store, "meta/episode_ends").unwrap();
+    assert_eq!(ends.shape, vec![206]);
+    assert_eq!(*ends.data.last().unwrap(), 25650);
+    let state = read_f32(&store, "data/state").unwrap();
+    assert_eq!(state.shape, vec![25650, 5]);
+    // Values are in the 512 px world (angles in radians).
+    assert!(state.data.iter().all(|v| v.is_finite() && (-1.0..=600.0).contains(v)));
+    let act = read_f32(&store, "data/action").unwrap();
+    assert_eq!(act.shape, vec![25650, 2]);
+}
