@@ -1,0 +1,92 @@
+//! 1-D convolutions over padded, channels-last activations, as one GEMM each.
+//!
+//! Activations of shape (B, T, C) are stored as (B, T + 2P, C): every sample carries `P` zero
+//! rows before and after its `T` positions ([`PAD`] = P). A convolution with `taps` taps, stride
+//! `s` and padding `p ≤ P` then reads, for output position `t`, the `taps · C` contiguous values
+//! starting at padded row `s·t + P - p` — one row of A for [`PackedLinear::run`].
+//!
+//! ConvTranspose1d(C, C, 4, stride 2, padding 1) is rewritten as a 3-tap stride-1 convolution
+//! with 2C outputs per input position: columns [0, C) give output position 2t and [C, 2C) give
+//! 2t + 1, which are the two consecutive rows of the (2T, C) output.
+
+use super::gemm::PackedLinear;
+
+/// Zero rows stored before and after each sample's positions.
+pub(crate) const PAD: usize = 2;
+
+/// Length of a padded (B, T, C) buffer.
+pub(crate) fn padded_len(nb: usize, t: usize, c: usize) -> usize {
+    nb * (t + 2 * PAD) * c
+}
+
+/// Offset of sample `b`'s first (unpadded) position in a padded (·, T, C) buffer.
+pub(crate) fn interior(b: usize, t: usize, c: usize) -> usize {
+    (b * (t + 2 * PAD) + PAD) * c
+}
+
+/// Set the pad rows of every sample of a padded (B, T, C) buffer to zero.
+pub(crate) fn zero_pads(buf: &mut [f32], nb: usize, t: usize, c: usize) {
+    let stride = (t + 2 * PAD) * c;
+    for sample in buf.chunks_exact_mut(stride).take(nb) {
+        sample[..PAD * c].fill(0.0);
+        sample[(PAD + t) * c..].fill(0.0);
+    }
+}
+
+/// Row-offset tables reused across calls.
+#[derive(Default)]
+pub(crate) struct Rows {
+    a: Vec<usize>,
+    c: Vec<usize>,
+}
+
+/// A convolution layer (or a ConvTranspose rewritten as one) with its packed weights.
+pub(crate) struct Conv {
+    /// Weights (taps · C_in, N) in tap-major order, and bias.
+    pub(crate) lin: PackedLinear,
+    /// Input channels.
+    pub(crate) c_in: usize,
+    /// Taps read per output row.
+    pub(crate) taps: usize,
+    /// Input positions advanced per output row.
+    pub(crate) stride: usize,
+    /// Zero positions assumed before the first input position.
+    pub(crate) pad: usize,
+    /// Output positions written per row (1, or 2 for the transposed convolution).
+    pub(crate) out_per_row: usize,
+}
+
+impl Conv {
+    /// Output channels per position.
+    pub(crate) fn c_out(&self) -> usize {
+        self.lin.n() / self.out_per_row
+    }
+
+    /// Output length for an input of length `t_in`.
+    pub(crate) fn t_out(&self, t_in: usize) -> usize {
+        if self.out_per_row == 2 {
+            2 * t_in
+        } else {
+            (t_in + 2 * self.pad - self.taps) / self.stride + 1
+        }
+    }
+
+    /// `y = conv(x)` for `nb` samples of length `t_in`; `y` is resized and its pads zeroed.
+    pub(crate) fn run(&self, x: &[f32], nb: usize, t_in: usize, y: &mut Vec<f32>, rows: &mut Rows) {
+        let t_out = self.t_out(t_in);
+        let c_out = self.c_out();
+        let rows_per_sample = t_out / self.out_per_row;
+        y.resize(padded_len(nb, t_out, c_out), 0.0);
+        rows.a.clear();
+        rows.c.clear();
+        for b in 0..nb {
+            for s in 0..rows_per_sample {
+                let a_row = b * (t_in + 2 * PAD) + self.stride * s + PAD - self.pad;
+                rows.a.push(a_row * self.c_in);
+                rows.c.push(interior(b, t_out, c_out) + s * self.lin.n());
+            }
+        }
+        self.lin.run(x, &rows.a, y, &rows.c);
+        zero_pads(y, nb, t_out, c_out);
+    }
+}

@@ -1,0 +1,142 @@
+//! Dense layers as GEMM over pre-packed weights: `C[row] = bias + A[row] · W`.
+//!
+//! A is never packed: each output row names the offset of its own K-long, contiguous row of A
+//! in the input buffer. With channels-last activations padded by zero rows, the K = taps·C_in
+//! values a convolution needs for one output position are such a contiguous run, so im2col is
+//! free (rows of neighbouring positions overlap in memory). W is packed once, at load time, into
+//! panels of 16 output columns.
+
+use super::kernel::{self, Init, MR, NR};
+
+/// Cache blocking over K (a 16-wide weight panel of `KC` rows is 16 KiB, L1-resident).
+const KC: usize = 256;
+/// Cache blocking over rows (the A rows of one block stay in L2 while the panels stream).
+const MC: usize = 96;
+
+/// 16 floats on one 64-byte cache line.
+#[repr(C, align(64))]
+#[derive(Clone, Copy)]
+struct Lane([f32; NR]);
+
+/// A linear map `y = x W + b` with `W` of shape (K, N), packed for the micro-kernel.
+pub(crate) struct PackedLinear {
+    k: usize,
+    n: usize,
+    /// Panel `jp` holds `W[p][16 jp .. 16 jp + 16]` at index `jp * k + p` (zero-padded).
+    panels: Vec<Lane>,
+    /// The bias, zero-padded to whole panels.
+    bias: Vec<Lane>,
+}
+
+impl PackedLinear {
+    /// Pack `W[p][j] = w(p, j)` for `p < k`, `j < n`, and the bias (length `n`).
+    pub(crate) fn new(k: usize, n: usize, w: impl Fn(usize, usize) -> f32, bias: &[f32]) -> Self {
+        let np = n.div_ceil(NR);
+        let mut panels = vec![Lane([0.0; NR]); np * k];
+        for jp in 0..np {
+            for p in 0..k {
+                let lane = &mut panels[jp * k + p].0;
+                for (jj, v) in lane.iter_mut().enumerate() {
+                    let j = jp * NR + jj;
+                    if j < n {
+                        *v = w(p, j);
+                    }
+                }
+            }
+        }
+        let mut b = vec![Lane([0.0; NR]); np];
+        for (j, &v) in bias.iter().enumerate().take(n) {
+            b[j / NR].0[j % NR] = v;
+        }
+        Self {
+            k,
+            n,
+            panels,
+            bias: b,
+        }
+    }
+
+    /// Output width N.
+    pub(crate) fn n(&self) -> usize {
+        self.n
+    }
+
+    /// For each row `i < a_offs.len()`: `c[c_offs[i] .. + N] = bias + a[a_offs[i] .. + K] · W`.
+    ///
+    /// Output rows must not overlap one another. Panics if any row lies outside its buffer
+    /// (an internal invariant: the callers derive offsets from validated shapes).
+    pub(crate) fn run(&self, a: &[f32], a_offs: &[usize], c: &mut [f32], c_offs: &[usize]) {
+        let m = a_offs.len();
+        assert_eq!(m, c_offs.len(), "row tables differ in length");
+        assert!(
+            a_offs.iter().all(|&o| o + self.k <= a.len()),
+            "A row out of bounds"
+        );
+        assert!(
+            c_offs.iter().all(|&o| o + self.n <= c.len()),
+            "C row out of bounds"
+        );
+        if m == 0 || self.n == 0 {
+            return;
+        }
+        if self.k == 0 {
+            for &o in c_offs {
+                for j in 0..self.n {
+                    c[o + j] = self.bias[j / NR].0[j % NR];
+                }
+            }
+            return;
+        }
+        let kern = kernel::select();
+        let np = self.n.div_ceil(NR);
+        let ap = a.as_ptr();
+        let cp = c.as_mut_ptr();
+        let mut scratch = [[0.0f32; NR]; MR];
+        for pc in (0..self.k).step_by(KC) {
+            let kc = KC.min(self.k - pc);
+            for ic in (0..m).step_by(MC) {
+                let mc = MC.min(m - ic);
+                for jp in 0..np {
+                    let b = self.panels[jp * self.k + pc].0.as_ptr();
+                    let init = if pc == 0 {
+                        Init::Bias(self.bias[jp].0.as_ptr())
+                    } else {
+                        Init::Accumulate
+                    };
+                    let nr = NR.min(self.n - jp * NR);
+                    for ir in (ic..ic + mc).step_by(MR) {
+                        let mr = MR.min(ic + mc - ir);
+                        // SAFETY: every offset was bounds-checked above against K and N (and the
+                        // column `jp * NR + nr <= N`); rows past `mr` repeat row `ir` for reading
+                        // and write to `scratch` only; output rows do not overlap (documented
+                        // precondition) and `c` does not alias `a` (distinct borrows).
+                        unsafe {
+                            let arow = |r: usize| ap.add(a_offs[ir + r.min(mr - 1)] + pc);
+                            let rows = [arow(0), arow(1), arow(2), arow(3), arow(4), arow(5)];
+                            if mr == MR && nr == NR {
+                                let crow = |r: usize| cp.add(c_offs[ir + r] + jp * NR);
+                                let out = [crow(0), crow(1), crow(2), crow(3), crow(4), crow(5)];
+                                kern(kc, &rows, b, &out, init);
+                            } else {
+                                if matches!(init, Init::Accumulate) {
+                                    for (r, s) in scratch.iter_mut().enumerate().take(mr) {
+                                        let src = cp.add(c_offs[ir + r] + jp * NR);
+                                        std::ptr::copy_nonoverlapping(src, s.as_mut_ptr(), nr);
+                                    }
+                                }
+                                let sp = scratch.as_mut_ptr();
+                                let srow = |r: usize| (*sp.add(r)).as_mut_ptr();
+                                let out = [srow(0), srow(1), srow(2), srow(3), srow(4), srow(5)];
+                                kern(kc, &rows, b, &out, init);
+                                for (r, s) in scratch.iter().enumerate().take(mr) {
+                                    let dst = cp.add(c_offs[ir + r] + jp * NR);
+                                    std::ptr::copy_nonoverlapping(s.as_ptr(), dst, nr);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,160 @@
+//! The 6 x 16 GEMM micro-kernels: an AVX2 + FMA one and a portable fallback.
+//!
+//! A kernel computes one tile `C[r][0..16] (+)= sum_p A_r[p] * B[p][0..16]` for six rows `r`,
+//! where each row of A is read from its own pointer (rows of the zero-copy im2col view), and B is
+//! a pre-packed panel of 16 columns (`B[p][j]` at `b[16 p + j]`).
+
+/// Rows of one micro-tile (positions).
+pub(crate) const MR: usize = 6;
+/// Columns of one micro-tile (output channels); one packed weight panel is this wide.
+pub(crate) const NR: usize = 16;
+
+/// Where the accumulators of a tile start from.
+#[derive(Clone, Copy)]
+pub(crate) enum Init {
+    /// `C = bias + A B` (the first K chunk); the pointer holds `NR` bias values.
+    Bias(*const f32),
+    /// `C += A B` (later K chunks).
+    Accumulate,
+}
+
+/// Signature shared by the kernels; see [`tile`].
+type KernelFn = unsafe fn(usize, &[*const f32; MR], *const f32, &[*mut f32; MR], Init);
+
+/// Pick the fastest kernel this CPU runs.
+pub(crate) fn select() -> KernelFn {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return avx2::kernel;
+        }
+    }
+    portable
+}
+
+/// Portable kernel (any CPU); LLVM vectorises the 16-wide inner loops.
+///
+/// # Safety
+/// `a[r]` must be readable for `kc` floats, `b` for `16 kc` floats, `c[r]` readable and writable
+/// for 16 floats, and in `Init::Bias(p)` `p` readable for 16 floats.
+unsafe fn portable(kc: usize, a: &[*const f32; MR], b: *const f32, c: &[*mut f32; MR], init: Init) {
+    let mut acc = [[0.0f32; NR]; MR];
+    // SAFETY: the caller guarantees the extents documented above.
+    unsafe {
+        match init {
+            Init::Bias(p) => {
+                for row in acc.iter_mut() {
+                    for (j, v) in row.iter_mut().enumerate() {
+                        *v = *p.add(j);
+                    }
+                }
+            }
+            Init::Accumulate => {
+                for (r, row) in acc.iter_mut().enumerate() {
+                    for (j, v) in row.iter_mut().enumerate() {
+                        *v = *c[r].add(j);
+                    }
+                }
+            }
+        }
+        for p in 0..kc {
+            let bp = std::slice::from_raw_parts(b.add(p * NR), NR);
+            for (r, row) in acc.iter_mut().enumerate() {
+                let av = *a[r].add(p);
+                for (v, &bv) in row.iter_mut().zip(bp) {
+                    *v += av * bv;
+                }
+            }
+        }
+        for (r, row) in acc.iter().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                *c[r].add(j) = v;
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{Init, MR, NR};
+    use std::arch::x86_64::*;
+
+    /// AVX2 + FMA kernel: 12 ymm accumulators, two B loads and six broadcasts per step.
+    ///
+    /// # Safety
+    /// As [`super::portable`], and the CPU must support AVX2 and FMA ([`super::select`] checks).
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn kernel(
+        kc: usize,
+        a: &[*const f32; MR],
+        b: *const f32,
+        c: &[*mut f32; MR],
+        init: Init,
+    ) {
+        // SAFETY: extents as documented; unaligned loads/stores throughout.
+        unsafe {
+            let (mut c00, mut c01, mut c10, mut c11, mut c20, mut c21);
+            let (mut c30, mut c31, mut c40, mut c41, mut c50, mut c51);
+            match init {
+                Init::Bias(p) => {
+                    let b0 = _mm256_loadu_ps(p);
+                    let b1 = _mm256_loadu_ps(p.add(8));
+                    (c00, c01, c10, c11, c20, c21) = (b0, b1, b0, b1, b0, b1);
+                    (c30, c31, c40, c41, c50, c51) = (b0, b1, b0, b1, b0, b1);
+                }
+                Init::Accumulate => {
+                    c00 = _mm256_loadu_ps(c[0]);
+                    c01 = _mm256_loadu_ps(c[0].add(8));
+                    c10 = _mm256_loadu_ps(c[1]);
+                    c11 = _mm256_loadu_ps(c[1].add(8));
+                    c20 = _mm256_loadu_ps(c[2]);
+                    c21 = _mm256_loadu_ps(c[2].add(8));
+                    c30 = _mm256_loadu_ps(c[3]);
+                    c31 = _mm256_loadu_ps(c[3].add(8));
+                    c40 = _mm256_loadu_ps(c[4]);
+                    c41 = _mm256_loadu_ps(c[4].add(8));
+                    c50 = _mm256_loadu_ps(c[5]);
+                    c51 = _mm256_loadu_ps(c[5].add(8));
+                }
+            }
+            let [a0, a1, a2, a3, a4, a5] = *a;
+            let mut bp = b;
+            for p in 0..kc {
+                let b0 = _mm256_loadu_ps(bp);
+                let b1 = _mm256_loadu_ps(bp.add(8));
+                bp = bp.add(NR);
+                let x = _mm256_broadcast_ss(&*a0.add(p));
+                c00 = _mm256_fmadd_ps(x, b0, c00);
+                c01 = _mm256_fmadd_ps(x, b1, c01);
+                let x = _mm256_broadcast_ss(&*a1.add(p));
+                c10 = _mm256_fmadd_ps(x, b0, c10);
+                c11 = _mm256_fmadd_ps(x, b1, c11);
+                let x = _mm256_broadcast_ss(&*a2.add(p));
+                c20 = _mm256_fmadd_ps(x, b0, c20);
+                c21 = _mm256_fmadd_ps(x, b1, c21);
+                let x = _mm256_broadcast_ss(&*a3.add(p));
+                c30 = _mm256_fmadd_ps(x, b0, c30);
+                c31 = _mm256_fmadd_ps(x, b1, c31);
+                let x = _mm256_broadcast_ss(&*a4.add(p));
+                c40 = _mm256_fmadd_ps(x, b0, c40);
+                c41 = _mm256_fmadd_ps(x, b1, c41);
+                let x = _mm256_broadcast_ss(&*a5.add(p));
+                c50 = _mm256_fmadd_ps(x, b0, c50);
+                c51 = _mm256_fmadd_ps(x, b1, c51);
+            }
+            _mm256_storeu_ps(c[0], c00);
+            _mm256_storeu_ps(c[0].add(8), c01);
+            _mm256_storeu_ps(c[1], c10);
+            _mm256_storeu_ps(c[1].add(8), c11);
+            _mm256_storeu_ps(c[2], c20);
+            _mm256_storeu_ps(c[2].add(8), c21);
+            _mm256_storeu_ps(c[3], c30);
+            _mm256_storeu_ps(c[3].add(8), c31);
+            _mm256_storeu_ps(c[4], c40);
+            _mm256_storeu_ps(c[4].add(8), c41);
+            _mm256_storeu_ps(c[5], c50);
+            _mm256_storeu_ps(c[5].add(8), c51);
+        }
+    }
+}
