@@ -16,11 +16,23 @@ struct Cli {
 /// The subcommands. Each lives in its own module under `cmd/`.
 #[derive(Subcommand)]
 enum Command {
+    /// Run one maze episode with the shipped policy and write its picture (demo.png).
+    Demo(cmd::demo::DemoArgs),
+    /// Evaluate a method on seeded trials.
+    #[command(subcommand)]
+    Eval(EvalCommand),
     /// Train a diffusion policy from a TOML config.
     Train(cmd::train::TrainArgs),
     /// Benchmarks (policy, pusht).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
+}
+
+/// Tasks of `ipso eval`.
+#[derive(Subcommand)]
+enum EvalCommand {
+    /// The 2-D maze.
+    Maze(cmd::eval_maze::EvalMazeArgs),
 }
 
 fn main() {
@@ -33,6 +45,8 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Demo(a) => cmd::demo::run(a),
+        Command::Eval(EvalCommand::Maze(a)) => cmd::eval_maze::run(a),
         Command::Train(a) => cmd::train::run(a),
         Command::Bench(b) => cmd::bench::run(b),
     }

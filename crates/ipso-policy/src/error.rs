@@ -55,6 +55,9 @@ pub enum PolicyError {
     /// Inputs of the wrong size.
     #[error("shape error: {0}")]
     Shape(String),
+    /// The fast inference path rejected the weights or inputs.
+    #[error(transparent)]
+    Fast(#[from] crate::fast::FastError),
     /// A dataset problem.
     #[error(transparent)]
     Data(#[from] ipso_data::episodes::EpisodeError),

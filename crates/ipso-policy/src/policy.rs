@@ -10,7 +10,10 @@ use burn::tensor::{Device, Tensor, TensorData};
 use ipso_data::normalizer::MinMaxNormalizer;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
+use crate::fast::FastUnet;
+use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::Arc;
 
 /// File name of the policy description inside a policy directory.
 pub const META_FILE: &str = "policy.json";
@@ -73,7 +76,11 @@ impl PolicyMeta {
 }
 
 /// A diffusion policy ready for inference.
-#[derive(Debug, Clone)]
+///
+/// The noise model exists twice: the burn module (the reference path, shared with training)
+/// and the plain-Rust [`FastUnet`] built from the same weights, which sampling and the
+/// planner's costs use.
+#[derive(Clone)]
 pub struct DiffusionPolicy {
     /// Settings and normalisers.
     pub meta: PolicyMeta,
@@ -81,7 +88,16 @@ pub struct DiffusionPolicy {
     pub schedule: NoiseSchedule,
     /// The noise model ε_θ (burn, inference device).
     pub unet: ConditionalUnet1d,
+    fast: Arc<FastUnet>,
     device: Device,
+}
+
+impl std::fmt::Debug for DiffusionPolicy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DiffusionPolicy")
+            .field("meta", &self.meta)
+            .finish_non_exhaustive()
+    }
 }
 
 impl DiffusionPolicy {
@@ -89,10 +105,16 @@ impl DiffusionPolicy {
     pub fn new(meta: PolicyMeta, unet: ConditionalUnet1d, device: Device) -> Result<Self> {
         meta.validate()?;
         let schedule = NoiseSchedule::new(meta.schedule.clone()).map_err(PolicyError::Config)?;
+        let named: BTreeMap<String, (Vec<usize>, Vec<f32>)> = named_tensors(&unet)
+            .into_iter()
+            .map(|t| (t.name, (t.shape, t.data)))
+            .collect();
+        let fast = FastUnet::from_tensors(&meta.unet, |n| named.get(n).cloned())?;
         Ok(Self {
             meta,
             schedule,
             unet,
+            fast: Arc::new(fast),
             device,
         })
     }
@@ -162,9 +184,28 @@ impl DiffusionPolicy {
         self.meta.action_normalizer.unnormalize(actions);
     }
 
-    /// ε_θ(x, t, cond): `x` (B, H, A) normalised, one timestep per row, `cond` (B, cond_dim)
-    /// normalised → (B, H, A).
+    /// ε_θ(x, t, cond) on the fast path: `x` (B, H, A) normalised, one timestep per row,
+    /// `cond` (B, cond_dim) normalised → (B, H, A).
     pub fn predict_noise(&self, x: &[f32], timesteps: &[f32], cond: &[f32]) -> Vec<f32> {
+        self.fast
+            .forward(x, timesteps, cond)
+            .expect("inputs sized by the policy")
+    }
+
+    /// ε_θ for a batch sharing one timestep and one condition row (the CEM population).
+    pub fn predict_noise_shared(&self, x: &[f32], timestep: f32, cond: &[f32]) -> Vec<f32> {
+        self.fast
+            .forward_shared(x, timestep, cond)
+            .expect("inputs sized by the policy")
+    }
+
+    /// ε_θ on the burn reference path (same contract as [`Self::predict_noise`]).
+    pub fn predict_noise_reference(
+        &self,
+        x: &[f32],
+        timesteps: &[f32],
+        cond: &[f32],
+    ) -> Vec<f32> {
         let b = timesteps.len();
         let (h, a) = (self.horizon(), self.action_dim());
         let xt = Tensor::<3>::from_data(TensorData::new(x.to_vec(), [b, h, a]), &self.device);

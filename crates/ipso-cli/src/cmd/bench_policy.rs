@@ -1,0 +1,168 @@
+//! `ipso bench policy`: U-Net forward (burn reference path and fast path) at several batch
+//! sizes, DDIM-10 sampling at B = 1, and one burn training step (forward, backward, AdamW),
+//! medians over repeated runs, printed and written as JSON. Nothing is asserted on time.
+
+use anyhow::{Context, Result};
+use burn::tensor::{Device, Tensor, TensorData};
+use clap::Args;
+use ipso_data::normalizer::MinMaxNormalizer;
+use ipso_policy::DiffusionPolicy;
+use ipso_policy::config::UnetConfig;
+use ipso_policy::policy::PolicyMeta;
+use ipso_policy::schedule::{ScheduleConfig, randn};
+use ipso_policy::train::{OptimConfig, OptimState, param_values, update_params};
+use ipso_policy::unet::{ConditionalUnet1d, reset_parameters};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `ipso bench policy`.
+#[derive(Args)]
+pub struct BenchPolicyArgs {
+    /// U-Net shape (TOML with the fields of `UnetConfig`), e.g. configs/bench/unet_small.toml.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Batch sizes of the forward benchmark.
+    #[arg(long, value_delimiter = ',', default_value = "1,64,256,1024")]
+    pub batches: Vec<usize>,
+    /// Timed repetitions per measurement (after one warm-up).
+    #[arg(long, default_value_t = 7)]
+    pub repeats: usize,
+    /// Batch of the training-step benchmark.
+    #[arg(long, default_value_t = 256)]
+    pub train_batch: usize,
+    /// Skip the burn reference forward (slow at large batches).
+    #[arg(long)]
+    pub skip_reference: bool,
+    /// JSON output file.
+    #[arg(long, default_value = "bench/results/policy.json")]
+    pub out: PathBuf,
+}
+
+fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..repeats.max(1))
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+fn policy_for(cfg: &UnetConfig) -> Result<DiffusionPolicy> {
+    let device = Device::flex();
+    let unet = reset_parameters(ConditionalUnet1d::new(cfg, &device), 0);
+    let unit = |d: usize| MinMaxNormalizer {
+        min: vec![-1.0; d],
+        max: vec![1.0; d],
+    };
+    let meta = PolicyMeta {
+        unet: cfg.clone(),
+        schedule: ScheduleConfig::default(),
+        obs_dim: cfg.cond_dim,
+        obs_steps: 1,
+        action_steps: 1,
+        obs_normalizer: unit(cfg.cond_dim),
+        action_normalizer: unit(cfg.action_dim),
+        train_step: 0,
+        provenance: json!("random weights for benchmarking"),
+    };
+    Ok(DiffusionPolicy::new(meta, unet, device)?)
+}
+
+fn train_step_ms(cfg: &UnetConfig, batch: usize, repeats: usize) -> f64 {
+    let device = Device::flex().autodiff();
+    let mut model = reset_parameters(ConditionalUnet1d::new(cfg, &device), 0);
+    let mut state = OptimState::new(&param_values(&model));
+    let optim = OptimConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let per = cfg.horizon * cfg.action_dim;
+    let x = randn(&mut rng, batch * per);
+    let eps = randn(&mut rng, batch * per);
+    let c = randn(&mut rng, batch * cfg.cond_dim);
+    let t: Vec<f32> = (0..batch).map(|i| (i % 100) as f32).collect();
+    median_ms(repeats, || {
+        let xt = Tensor::<3>::from_data(
+            TensorData::new(x.clone(), [batch, cfg.horizon, cfg.action_dim]),
+            &device,
+        );
+        let et = Tensor::<3>::from_data(
+            TensorData::new(eps.clone(), [batch, cfg.horizon, cfg.action_dim]),
+            &device,
+        );
+        let ct = Tensor::<2>::from_data(TensorData::new(c.clone(), [batch, cfg.cond_dim]), &device);
+        let d = model.forward(xt, &t, ct) - et;
+        let grads = (d.clone() * d).mean().backward();
+        model = update_params(model.clone(), &grads, |i, p, g| {
+            state.adamw(&optim, i, 1e-4, p, g);
+            state.ema_update(i, 0.99, p);
+        });
+        state.step += 1;
+    })
+}
+
+/// Run the policy benchmark.
+pub fn run(a: BenchPolicyArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&a.config)
+        .with_context(|| format!("cannot read {}", a.config.display()))?;
+    let cfg: UnetConfig =
+        toml::from_str(&text).with_context(|| format!("invalid config {}", a.config.display()))?;
+    cfg.validate().map_err(anyhow::Error::msg)?;
+    let policy = policy_for(&cfg)?;
+    let params: usize = param_values(&policy.unet).iter().map(Vec::len).sum();
+    let threads = rayon::current_num_threads();
+    eprintln!(
+        "U-Net {:?}, {params} parameters, {threads} threads, {} repeats",
+        cfg.down_dims, a.repeats
+    );
+    let per = cfg.horizon * cfg.action_dim;
+    let mut forward = Vec::new();
+    for &b in &a.batches {
+        let mut rng = ChaCha8Rng::seed_from_u64(b as u64);
+        let x = randn(&mut rng, b * per);
+        let c = randn(&mut rng, b * cfg.cond_dim);
+        let t: Vec<f32> = (0..b).map(|i| ((i * 37) % 100) as f32).collect();
+        let fast = median_ms(a.repeats, || {
+            std::hint::black_box(policy.predict_noise(&x, &t, &c));
+        });
+        let reference = (!a.skip_reference).then(|| {
+            median_ms(a.repeats, || {
+                std::hint::black_box(policy.predict_noise_reference(&x, &t, &c));
+            })
+        });
+        eprintln!(
+            "forward B={b:5}: fast {fast:9.2} ms   burn {}",
+            reference.map_or("-".into(), |r| format!("{r:9.2} ms"))
+        );
+        forward.push(json!({"batch": b, "fast_ms": fast, "burn_ms": reference}));
+    }
+    let obs = vec![0.0f32; cfg.cond_dim];
+    let ddim = median_ms(a.repeats, || {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        std::hint::black_box(policy.sample(&obs, 1, &mut rng).expect("sized input"));
+    });
+    eprintln!("DDIM-{} sampling B=1: {ddim:.2} ms", policy.meta.schedule.ddim_steps);
+    let train = train_step_ms(&cfg, a.train_batch, a.repeats.min(5));
+    eprintln!("training step B={}: {train:.1} ms (burn autodiff + AdamW)", a.train_batch);
+    let report = json!({
+        "config": cfg,
+        "parameters": params,
+        "threads": threads,
+        "repeats": a.repeats,
+        "forward": forward,
+        "ddim10_b1_ms": ddim,
+        "train_step": {"batch": a.train_batch, "ms": train},
+    });
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    std::fs::write(&a.out, serde_json::to_string_pretty(&report)?)?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    eprintln!("written to {}", a.out.display());
+    Ok(())
+}

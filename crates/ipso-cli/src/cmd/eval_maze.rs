@@ -1,0 +1,158 @@
+//! `ipso eval maze`: run a method on seeded maze trials; results as JSONL (resumable),
+//! timings apart (so results are byte-identical for a seed), a summary, optional pictures.
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams};
+use ipso_eval::maze::{MazeRunOptions, TrialRecord, TrialTrace, make_trials, run_maze_trial};
+use ipso_eval::results::{append_jsonl, read_jsonl};
+use ipso_policy::DiffusionPolicy;
+use ipso_steer::controller::{Controller, PolicyController};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Arguments of `ipso eval maze`.
+#[derive(Args, Debug, Clone)]
+pub struct EvalMazeArgs {
+    /// Policy directory (policy.json + model.safetensors).
+    #[arg(long, default_value = "models/maze")]
+    pub policy: PathBuf,
+    /// Method: `policy`.
+    #[arg(long, default_value = "policy")]
+    pub method: String,
+    /// Number of trials.
+    #[arg(long, default_value_t = 33)]
+    pub trials: usize,
+    /// Run seed (trials and all controller randomness derive from it).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Layout name (large, medium, umaze) or a layout file.
+    #[arg(long, default_value = "large")]
+    pub layout: String,
+    /// Run-time obstacles: `none`.
+    #[arg(long, default_value = "none")]
+    pub obstacles: String,
+    /// Write one PNG per trial into this directory.
+    #[arg(long)]
+    pub render: Option<PathBuf>,
+    /// Output directory (results.jsonl, timing.jsonl, summary.json).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Load a policy directory with a helpful message.
+pub fn load_policy(dir: &Path) -> Result<Arc<DiffusionPolicy>> {
+    let p = DiffusionPolicy::load(dir)
+        .with_context(|| format!("cannot load the policy in {}", dir.display()))?;
+    Ok(Arc::new(p))
+}
+
+/// Build the controller of a method.
+fn controller(method: &str, policy: &Arc<DiffusionPolicy>) -> Result<Box<dyn Controller>> {
+    match method {
+        "policy" => Ok(Box::new(PolicyController::new(policy.clone()))),
+        other => bail!("unknown method `{other}` (available: policy)"),
+    }
+}
+
+/// Draw one trial's picture.
+pub fn render_trial(
+    layout: &MazeLayout,
+    record: &TrialRecord,
+    trace: &TrialTrace,
+    path: &Path,
+) -> Result<()> {
+    ipso_envs::maze::MazeFigure::new(layout)
+        .obstacles(record.obstacles.iter().copied())
+        .samples(&trace.samples)
+        .path(&trace.path)
+        .start(MazeLayout::centre(record.start))
+        .goal(MazeLayout::centre(record.goal))
+        .save_png(path)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Run the evaluation.
+pub fn run(a: EvalMazeArgs) -> Result<()> {
+    if a.obstacles != "none" {
+        bail!("--obstacles `{}` is not available yet (use `none`)", a.obstacles);
+    }
+    let layout = MazeLayout::named_or_file(&a.layout)?;
+    let policy = load_policy(&a.policy)?;
+    if policy.meta.obs_dim != 4 || policy.action_dim() != 2 {
+        bail!(
+            "{} is not a maze policy (obs_dim {}, action_dim {}; expected 4 and 2)",
+            a.policy.display(),
+            policy.meta.obs_dim,
+            policy.action_dim()
+        );
+    }
+    let mut ctrl = controller(&a.method, &policy)?;
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!("runs/eval/maze-{}-{}-s{}", a.layout, a.method, a.seed))
+    });
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let results_path = out.join("results.jsonl");
+    let timing_path = out.join("timing.jsonl");
+    let mut done: Vec<TrialRecord> = read_jsonl(&results_path)?;
+    done.retain(|r| r.trial < a.trials);
+    // Rewrite what is kept, dropping a line cut off by an interrupted run.
+    std::fs::write(&results_path, "")?;
+    for r in &done {
+        append_jsonl(&results_path, r)?;
+    }
+    if !done.is_empty() {
+        eprintln!("resuming: {} of {} trials already done", done.len(), a.trials);
+    }
+    let mut env = MazeEnv::new(layout.clone(), MazeParams::default())?;
+    let opts = MazeRunOptions {
+        obs_steps: policy.meta.obs_steps,
+        seed: a.seed,
+        keep_samples_every: if a.render.is_some() { 4 } else { 0 },
+    };
+    for trial in make_trials(&layout, a.trials, a.seed) {
+        if done.iter().any(|r| r.trial == trial.index) {
+            continue;
+        }
+        env.clear_obstacles();
+        let (record, trace) = run_maze_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
+        eprintln!(
+            "trial {:3}: {:?} -> {:?} {} in {} steps ({:.1} s)",
+            trial.index,
+            trial.start,
+            trial.goal,
+            if record.success {
+                "success".to_string()
+            } else {
+                record.reason.clone().unwrap_or_default()
+            },
+            record.steps,
+            trace.wall_s
+        );
+        if let Some(dir) = &a.render {
+            std::fs::create_dir_all(dir)?;
+            render_trial(&layout, &record, &trace, &dir.join(format!("trial_{:03}.png", trial.index)))?;
+        }
+        append_jsonl(&results_path, &record)?;
+        append_jsonl(&timing_path, &json!({"trial": trial.index, "wall_s": trace.wall_s}))?;
+        done.push(record);
+    }
+    done.sort_by_key(|r| r.trial);
+    let successes = done.iter().filter(|r| r.success).count();
+    let count = |why: &str| done.iter().filter(|r| r.reason.as_deref() == Some(why)).count();
+    let summary = json!({
+        "method": a.method,
+        "layout": a.layout,
+        "seed": a.seed,
+        "trials": done.len(),
+        "successes": successes,
+        "failures": {"obstacle": count("obstacle"), "wall": count("wall"), "timeout": count("timeout")},
+        "mean_steps": done.iter().map(|r| r.steps as f64).sum::<f64>() / done.len().max(1) as f64,
+        "policy": a.policy.display().to_string(),
+    });
+    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    eprintln!("{successes}/{} successes; results in {}", done.len(), out.display());
+    Ok(())
+}

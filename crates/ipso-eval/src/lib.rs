@@ -1,0 +1,5 @@
+//! Evaluation: trial protocols per task, the episode runner, JSONL results that resume, and
+//! pictures of trials.
+
+pub mod maze;
+pub mod results;

@@ -1,0 +1,149 @@
+//! Running one maze trial in receding horizon: the controller decides a chunk from the last
+//! To observations, the chunk is executed step by step, repeat until success, violation or the
+//! step limit.
+
+use super::trials::{MazeTrial, trial_rng};
+use ipso_envs::maze::{MazeEnv, Point};
+use ipso_envs::{Env, Violation};
+use ipso_policy::error::PolicyError;
+use ipso_steer::controller::{Context, Controller};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// How to run trials.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MazeRunOptions {
+    /// Observation steps To of the policy (history length).
+    pub obs_steps: usize,
+    /// Run seed (each trial derives its own generator from it).
+    pub seed: u64,
+    /// Keep the sampled sequences of every k-th replan for pictures (0: none).
+    pub keep_samples_every: usize,
+}
+
+/// One line of the results file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// Trial index.
+    pub trial: usize,
+    /// Method name.
+    pub method: String,
+    /// Start cell (row, col).
+    pub start: (usize, usize),
+    /// Goal cell (row, col).
+    pub goal: (usize, usize),
+    /// Obstacle cells present during the trial.
+    pub obstacles: Vec<(usize, usize)>,
+    /// Goal reached without violation.
+    pub success: bool,
+    /// `obstacle`, `wall` or `timeout` when not successful.
+    pub reason: Option<String>,
+    /// Environment steps taken.
+    pub steps: usize,
+    /// Controller calls.
+    pub replans: usize,
+    /// Controller calls in which the planner chose the actions.
+    pub planner_calls: usize,
+}
+
+/// What a trial leaves besides its record: its wall time (kept out of the record so that the
+/// same seed gives byte-identical results) and what pictures need.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrialTrace {
+    /// Wall time of the trial, seconds.
+    pub wall_s: f64,
+    /// Executed path, start included.
+    pub path: Vec<Point>,
+    /// Kept sampled sequences as positions, each starting at the agent's position then.
+    pub samples: Vec<Vec<Point>>,
+}
+
+/// Positions of a displacement sequence's executed part onward, from `pos`.
+fn sample_positions(seq: &[f32], from_step: usize, pos: Point) -> Vec<Point> {
+    let mut p = pos;
+    let mut out = vec![p];
+    for a in seq.chunks_exact(2).skip(from_step) {
+        p = [p[0] + a[0] as f64, p[1] + a[1] as f64];
+        out.push(p);
+    }
+    out
+}
+
+/// Run one trial with `controller` in `env` (its obstacles are kept; start and goal are set
+/// from the trial).
+pub fn run_maze_trial(
+    env: &mut MazeEnv,
+    trial: &MazeTrial,
+    controller: &mut dyn Controller,
+    opts: &MazeRunOptions,
+) -> Result<(TrialRecord, TrialTrace), PolicyError> {
+    let started = Instant::now();
+    let obstacles = env.obstacles().cells().to_vec();
+    let obs0 = env
+        .reset_to_cells(trial.start, trial.goal)
+        .map_err(|e| PolicyError::Config(e.to_string()))?;
+    for &c in &obstacles {
+        env.add_obstacle(c)
+            .map_err(|e| PolicyError::Config(e.to_string()))?;
+    }
+    let mut rng = trial_rng(opts.seed ^ 0xa11ce, trial.index);
+    let mut history: Vec<[f32; 4]> = vec![obs0.to_f32(); opts.obs_steps];
+    let (mut replans, mut planner_calls) = (0, 0);
+    let mut trace = TrialTrace::default();
+    let mut outcome: Option<Option<Violation>> = None;
+    while outcome.is_none() && env.steps() < env.max_steps() {
+        let flat: Vec<f32> = history.iter().flatten().copied().collect();
+        let pos = env.obs().pos;
+        let decision = controller.decide(Context {
+            obs_history: &flat,
+            plan_state: &pos,
+            rng: &mut rng,
+        })?;
+        if opts.keep_samples_every > 0 && replans % opts.keep_samples_every == 0 {
+            for s in &decision.samples {
+                trace
+                    .samples
+                    .push(sample_positions(s, opts.obs_steps - 1, pos));
+            }
+        }
+        replans += 1;
+        planner_calls += usize::from(decision.planned);
+        for a in decision.actions.chunks_exact(2) {
+            let step = env.step(&[a[0] as f64, a[1] as f64]);
+            history.remove(0);
+            history.push(step.obs.to_f32());
+            if step.violation.is_some() {
+                outcome = Some(step.violation);
+                break;
+            }
+            if step.success {
+                outcome = Some(None);
+                break;
+            }
+            if env.steps() >= env.max_steps() {
+                break;
+            }
+        }
+    }
+    trace.path = env.trajectory().to_vec();
+    let (success, reason) = match outcome {
+        Some(None) => (true, None),
+        Some(Some(Violation::Obstacle)) => (false, Some("obstacle".to_string())),
+        Some(Some(Violation::Wall)) => (false, Some("wall".to_string())),
+        None => (false, Some("timeout".to_string())),
+    };
+    let record = TrialRecord {
+        trial: trial.index,
+        method: controller.name().to_string(),
+        start: trial.start,
+        goal: trial.goal,
+        obstacles,
+        success,
+        reason,
+        steps: env.steps(),
+        replans,
+        planner_calls,
+    };
+    trace.wall_s = started.elapsed().as_secs_f64();
+    Ok((record, trace))
+}

@@ -1,0 +1,63 @@
+//! Seeded maze trials: trial i of seed S always has the same start and goal cells.
+
+use ipso_envs::maze::{Cell, MazeLayout};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// One trial of the maze protocol.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MazeTrial {
+    /// Index within the run.
+    pub index: usize,
+    /// Start cell.
+    pub start: Cell,
+    /// Goal cell (distinct from the start).
+    pub goal: Cell,
+}
+
+/// The generator of trial `index` for run seed `seed` (independent of other trials).
+pub fn trial_rng(seed: u64, index: usize) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(index as u64);
+    rng
+}
+
+/// `n` trials with random distinct free start and goal cells.
+pub fn make_trials(layout: &MazeLayout, n: usize, seed: u64) -> Vec<MazeTrial> {
+    let free = layout.free_cells();
+    (0..n)
+        .map(|index| {
+            let mut rng = trial_rng(seed, index);
+            let s = rng.random_range(0..free.len());
+            let mut g = rng.random_range(0..free.len() - 1);
+            if g >= s {
+                g += 1;
+            }
+            MazeTrial {
+                index,
+                start: free[s],
+                goal: free[g],
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trials_are_seeded_distinct_and_free() {
+        let layout = MazeLayout::large();
+        let a = make_trials(&layout, 20, 3);
+        assert_eq!(a, make_trials(&layout, 20, 3));
+        assert_ne!(a, make_trials(&layout, 20, 4));
+        for t in &a {
+            assert_ne!(t.start, t.goal);
+            assert!(layout.is_free(t.start) && layout.is_free(t.goal));
+        }
+        // A trial does not depend on how many trials are made.
+        assert_eq!(make_trials(&layout, 5, 3)[..], a[..5]);
+    }
+}

@@ -1,0 +1,165 @@
+//! The Cross-Entropy Method over flat action sequences: sample a population around a mean,
+//! score it, refit the per-dimension Gaussian to the elites (with a floor on the spread),
+//! repeat; the first population may include given elite sequences.
+
+use rand::Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+/// CEM settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CemConfig {
+    /// Candidates per iteration.
+    pub population: usize,
+    /// Elites refitted per iteration.
+    pub elites: usize,
+    /// Iterations.
+    pub iterations: usize,
+    /// Lower bound on the per-dimension standard deviation.
+    pub min_std: f64,
+    /// Action bounds (every dimension), applied to every candidate.
+    pub lower: f64,
+    /// Upper action bound.
+    pub upper: f64,
+}
+
+impl Default for CemConfig {
+    fn default() -> Self {
+        Self {
+            population: 256,
+            elites: 32,
+            iterations: 5,
+            min_std: 0.05,
+            lower: -1.0,
+            upper: 1.0,
+        }
+    }
+}
+
+/// The outcome of one optimisation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CemResult {
+    /// Lowest-cost candidate seen.
+    pub best: Vec<f32>,
+    /// Its cost.
+    pub best_cost: f64,
+    /// Best cost after each iteration.
+    pub history: Vec<f64>,
+}
+
+/// Minimise `score` (a batch of N flat candidates of width `mean.len()` → N costs) starting
+/// from `mean`/`std`; `seeds` are scored as part of the first population.
+pub fn cem_optimize(
+    cfg: &CemConfig,
+    mut mean: Vec<f64>,
+    mut std: Vec<f64>,
+    seeds: &[Vec<f32>],
+    mut score: impl FnMut(&[f32]) -> Vec<f64>,
+    rng: &mut impl Rng,
+) -> CemResult {
+    let d = mean.len();
+    let n_elite = cfg.elites.clamp(1, cfg.population.max(1));
+    let mut best = (f64::INFINITY, vec![0.0f32; d]);
+    let mut history = Vec::with_capacity(cfg.iterations);
+    for it in 0..cfg.iterations.max(1) {
+        let mut pop: Vec<f32> = Vec::with_capacity(cfg.population * d);
+        if it == 0 {
+            for s in seeds.iter().take(cfg.population) {
+                pop.extend(s.iter().map(|v| v.clamp(cfg.lower as f32, cfg.upper as f32)));
+            }
+        }
+        while pop.len() < cfg.population * d {
+            for j in 0..d {
+                let z: f64 = rng.sample(StandardNormal);
+                pop.push((mean[j] + std[j] * z).clamp(cfg.lower, cfg.upper) as f32);
+            }
+        }
+        let costs = score(&pop);
+        let mut order: Vec<usize> = (0..costs.len()).collect();
+        order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
+        if costs[order[0]] < best.0 {
+            best = (costs[order[0]], pop[order[0] * d..(order[0] + 1) * d].to_vec());
+        }
+        history.push(best.0);
+        let elites = &order[..n_elite.min(order.len())];
+        for j in 0..d {
+            let m = elites.iter().map(|&e| pop[e * d + j] as f64).sum::<f64>() / elites.len() as f64;
+            let v = elites
+                .iter()
+                .map(|&e| (pop[e * d + j] as f64 - m).powi(2))
+                .sum::<f64>()
+                / elites.len() as f64;
+            mean[j] = m;
+            std[j] = v.sqrt().max(cfg.min_std);
+        }
+    }
+    CemResult {
+        best: best.1,
+        best_cost: best.0,
+        history,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn finds_the_minimum_of_a_shifted_quadratic() {
+        let target = [0.3f32, -0.7, 0.55, 0.0];
+        let cfg = CemConfig {
+            population: 128,
+            elites: 16,
+            iterations: 15,
+            min_std: 1e-3,
+            ..CemConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let r = cem_optimize(
+            &cfg,
+            vec![0.0; 4],
+            vec![0.5; 4],
+            &[],
+            |pop| {
+                pop.chunks_exact(4)
+                    .map(|c| c.iter().zip(target).map(|(x, t)| ((x - t) as f64).powi(2)).sum())
+                    .collect()
+            },
+            &mut rng,
+        );
+        for (x, t) in r.best.iter().zip(target) {
+            assert!((x - t).abs() < 0.02, "{x} vs {t}");
+        }
+        assert!(r.history.windows(2).all(|w| w[1] <= w[0]));
+    }
+
+    #[test]
+    fn respects_bounds_and_uses_seeds() {
+        let cfg = CemConfig {
+            population: 8,
+            elites: 2,
+            iterations: 1,
+            ..CemConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        // The only good candidate is the seed; the score also checks the bounds.
+        let r = cem_optimize(
+            &cfg,
+            vec![0.0; 2],
+            vec![5.0; 2],
+            &[vec![0.9, -0.9]],
+            |pop| {
+                assert!(pop.iter().all(|v| (-1.0..=1.0).contains(v)));
+                pop.chunks_exact(2)
+                    .map(|c| if c == [0.9, -0.9] { 0.0 } else { 1.0 })
+                    .collect()
+            },
+            &mut rng,
+        );
+        assert_eq!(r.best, vec![0.9, -0.9]);
+        assert_eq!(r.best_cost, 0.0);
+    }
+}

@@ -1,0 +1,11 @@
+//! Steering a diffusion policy at run time: the policy-alignment cost C_π, environment costs,
+//! the Cross-Entropy Method, and the controllers (Policy, Planner, IPSO, PHR, Guided) behind one
+//! [`Controller`] trait.
+
+pub mod alignment;
+pub mod cem;
+pub mod controller;
+
+pub use alignment::{AlignmentConfig, alignment_cost};
+pub use cem::{CemConfig, CemResult, cem_optimize};
+pub use controller::{Controller, Decision, PolicyController};
