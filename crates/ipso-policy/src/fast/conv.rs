@@ -38,6 +38,8 @@ pub(crate) fn zero_pads(buf: &mut [f32], nb: usize, t: usize, c: usize) {
 pub(crate) struct Rows {
     a: Vec<usize>,
     c: Vec<usize>,
+    /// Whether GEMMs may split their columns over two threads (set for single-chunk batches).
+    pub(crate) split: bool,
 }
 
 /// A convolution layer (or a ConvTranspose rewritten as one) with its packed weights.
@@ -73,6 +75,7 @@ impl Conv {
 
     /// `y = conv(x)` for `nb` samples of length `t_in`; `y` is resized and its pads zeroed.
     pub(crate) fn run(&self, x: &[f32], nb: usize, t_in: usize, y: &mut Vec<f32>, rows: &mut Rows) {
+        let split = rows.split;
         let t_out = self.t_out(t_in);
         let c_out = self.c_out();
         let rows_per_sample = t_out / self.out_per_row;
@@ -86,7 +89,7 @@ impl Conv {
                 rows.c.push(interior(b, t_out, c_out) + s * self.lin.n());
             }
         }
-        self.lin.run(x, &rows.a, y, &rows.c);
+        self.lin.run(x, &rows.a, y, &rows.c, split);
         zero_pads(y, nb, t_out, c_out);
     }
 }

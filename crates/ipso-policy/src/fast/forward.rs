@@ -130,6 +130,7 @@ impl FastUnet {
                 rows: film,
                 of: &of[lo..lo + n],
             };
+            ws.rows.split = chunks == 1 && rayon::current_num_threads() > 1;
             self.run_chunk(&mut ws, &sample[lo * per..(lo + n) * per], &f, out);
             if let Ok(mut p) = self.pool.lock() {
                 p.push(ws);

@@ -11,7 +11,9 @@ use super::kernel::{self, Init, MR, NR};
 /// Cache blocking over K (a 16-wide weight panel of `KC` rows is 16 KiB, L1-resident).
 const KC: usize = 256;
 /// Cache blocking over rows (the A rows of one block stay in L2 while the panels stream).
-const MC: usize = 96;
+const MC: usize = 192;
+/// Multiply-adds above which a split product is worth two tasks.
+const SPLIT_WORK: usize = 1 << 20;
 
 /// 16 floats on one 64-byte cache line.
 #[repr(C, align(64))]
@@ -64,8 +66,16 @@ impl PackedLinear {
     /// For each row `i < a_offs.len()`: `c[c_offs[i] .. + N] = bias + a[a_offs[i] .. + K] · W`.
     ///
     /// Output rows must not overlap one another. Panics if any row lies outside its buffer
-    /// (an internal invariant: the callers derive offsets from validated shapes).
-    pub(crate) fn run(&self, a: &[f32], a_offs: &[usize], c: &mut [f32], c_offs: &[usize]) {
+    /// (an internal invariant: the callers derive offsets from validated shapes). With `split`,
+    /// a large product is shared by two rayon tasks, each computing half of the columns.
+    pub(crate) fn run(
+        &self,
+        a: &[f32],
+        a_offs: &[usize],
+        c: &mut [f32],
+        c_offs: &[usize],
+        split: bool,
+    ) {
         let m = a_offs.len();
         assert_eq!(m, c_offs.len(), "row tables differ in length");
         assert!(
@@ -87,16 +97,46 @@ impl PackedLinear {
             }
             return;
         }
-        let kern = kernel::select();
         let np = self.n.div_ceil(NR);
+        let out = OutPtr(c.as_mut_ptr());
+        if split && np >= 2 && m * self.k * self.n >= SPLIT_WORK {
+            let half = np / 2;
+            // SAFETY (both tasks): the row offsets were bounds-checked above; the two tasks write
+            // disjoint column ranges (panels [0, half) and [half, np)) of the same rows, and
+            // nothing else touches `c` until both return.
+            rayon::join(
+                || unsafe { self.panels_range(0..half, a, a_offs, out, c_offs) },
+                || unsafe { self.panels_range(half..np, a, a_offs, out, c_offs) },
+            );
+        } else {
+            // SAFETY: as above, one task owning all columns.
+            unsafe { self.panels_range(0..np, a, a_offs, out, c_offs) };
+        }
+    }
+
+    /// The product for weight panels `panels` (columns `16·panels`).
+    ///
+    /// # Safety
+    /// Every `a_offs[i] + K <= a.len()` and `c_offs[i] + N` is within the buffer `out` points
+    /// to; output rows do not overlap; no one else accesses these columns meanwhile.
+    unsafe fn panels_range(
+        &self,
+        panels: std::ops::Range<usize>,
+        a: &[f32],
+        a_offs: &[usize],
+        out: OutPtr,
+        c_offs: &[usize],
+    ) {
+        let m = a_offs.len();
+        let kern = kernel::select();
         let ap = a.as_ptr();
-        let cp = c.as_mut_ptr();
+        let cp = out.0;
         let mut scratch = [[0.0f32; NR]; MR];
         for pc in (0..self.k).step_by(KC) {
             let kc = KC.min(self.k - pc);
             for ic in (0..m).step_by(MC) {
                 let mc = MC.min(m - ic);
-                for jp in 0..np {
+                for jp in panels.clone() {
                     let b = self.panels[jp * self.k + pc].0.as_ptr();
                     let init = if pc == 0 {
                         Init::Bias(self.bias[jp].0.as_ptr())
@@ -106,10 +146,9 @@ impl PackedLinear {
                     let nr = NR.min(self.n - jp * NR);
                     for ir in (ic..ic + mc).step_by(MR) {
                         let mr = MR.min(ic + mc - ir);
-                        // SAFETY: every offset was bounds-checked above against K and N (and the
-                        // column `jp * NR + nr <= N`); rows past `mr` repeat row `ir` for reading
-                        // and write to `scratch` only; output rows do not overlap (documented
-                        // precondition) and `c` does not alias `a` (distinct borrows).
+                        // SAFETY: offsets are in bounds (the caller's contract, with column
+                        // `jp * NR + nr <= N`); rows past `mr` repeat row `ir` for reading and
+                        // write to `scratch` only.
                         unsafe {
                             let arow = |r: usize| ap.add(a_offs[ir + r.min(mr - 1)] + pc);
                             let rows = [arow(0), arow(1), arow(2), arow(3), arow(4), arow(5)];
@@ -140,3 +179,12 @@ impl PackedLinear {
         }
     }
 }
+
+/// The output buffer's base pointer, shared by the tasks of a split product.
+#[derive(Clone, Copy)]
+struct OutPtr(*mut f32);
+
+// SAFETY: tasks given an `OutPtr` write disjoint columns (see `PackedLinear::run`).
+unsafe impl Send for OutPtr {}
+// SAFETY: as above.
+unsafe impl Sync for OutPtr {}

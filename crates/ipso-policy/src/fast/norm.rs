@@ -79,8 +79,8 @@ impl GroupNormMish {
             *m = (s / count) as f32;
         }
         // Pass 2: per-channel squared deviations → group variances.
-        for (ch, s) in sum.iter_mut().enumerate() {
-            *s = means[ch / cg];
+        for (s, &m) in sum.chunks_exact_mut(cg).zip(means.iter()) {
+            s.fill(m);
         }
         sq.fill(0.0);
         for row in x.chunks_exact(c) {

@@ -83,7 +83,7 @@ impl FastUnet {
         prefix: &str,
         get: impl Fn(&str) -> Option<(Vec<usize>, Vec<f32>)>,
     ) -> Result<Self, FastError> {
-        let mut source = |name: &str| Ok(get(name));
+        let mut source = |name: &str, _: &[usize]| Ok(get(name));
         Self::build(cfg, prefix, &mut source)
     }
 
@@ -98,7 +98,44 @@ impl FastUnet {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
-        let mut source = |name: &str| safetensors_get(&st, name);
+        let mut source = |name: &str, _: &[usize]| safetensors_get(&st, name);
+        Self::build(cfg, LEROBOT_PREFIX, &mut source)
+    }
+
+    /// Names (with [`LEROBOT_PREFIX`]) and shapes of every tensor the network for `cfg` reads.
+    pub fn tensor_shapes(cfg: &UnetConfig) -> Result<Vec<(String, Vec<usize>)>, FastError> {
+        let mut seen = Vec::new();
+        let mut source = |name: &str, shape: &[usize]| {
+            seen.push((name.to_string(), shape.to_vec()));
+            Ok(Some((shape.to_vec(), vec![0.0; shape.iter().product()])))
+        };
+        Self::build(cfg, LEROBOT_PREFIX, &mut source)?;
+        Ok(seen)
+    }
+
+    /// A network with seeded random weights (uniform, ±1/√fan-in; 1-D tensors ±0.1), for
+    /// benchmarks and tests.
+    pub fn random(cfg: &UnetConfig, seed: u64) -> Result<Self, FastError> {
+        let mut state = seed ^ 0x9E37_79B9_7F4A_7C15;
+        let mut uniform = move || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        };
+        let mut source = |_: &str, shape: &[usize]| {
+            let fan_in: usize = shape[1..].iter().product();
+            let bound = if shape.len() > 1 {
+                1.0 / (fan_in as f32).sqrt()
+            } else {
+                0.1
+            };
+            let n = shape.iter().product();
+            Ok(Some((
+                shape.to_vec(),
+                (0..n).map(|_| bound * uniform()).collect(),
+            )))
+        };
         Self::build(cfg, LEROBOT_PREFIX, &mut source)
     }
 

@@ -10,9 +10,9 @@ use super::norm::GroupNormMish;
 /// Prefix of the U-Net's tensors in a LeRobot `DiffusionPolicy` checkpoint.
 pub const LEROBOT_PREFIX: &str = "diffusion.unet.";
 
-/// A source of named tensors: `Ok(None)` when absent.
+/// A source of named tensors, told the expected shape: `Ok(None)` when absent.
 pub(crate) type Source<'a> =
-    dyn FnMut(&str) -> Result<Option<(Vec<usize>, Vec<f32>)>, FastError> + 'a;
+    dyn FnMut(&str, &[usize]) -> Result<Option<(Vec<usize>, Vec<f32>)>, FastError> + 'a;
 
 /// Fetches tensors under a prefix and checks them against expected shapes.
 pub(crate) struct Loader<'a> {
@@ -29,7 +29,7 @@ impl<'a> Loader<'a> {
     /// The tensor `name` with exactly the shape `expected`, row-major.
     pub(crate) fn tensor(&mut self, name: &str, expected: &[usize]) -> Result<Vec<f32>, FastError> {
         let full = format!("{}{name}", self.prefix);
-        let Some((shape, data)) = (self.source)(&full)? else {
+        let Some((shape, data)) = (self.source)(&full, expected)? else {
             return Err(FastError::Missing {
                 name: full,
                 expected: expected.to_vec(),
