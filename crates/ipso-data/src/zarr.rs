@@ -214,6 +214,36 @@ pub fn read_f32(store: &Path, name: &str) -> Result<Array<f32>, ZarrError> {
     })
 }
 
+/// Read rows `rows` (along the first axis) of an `f32` (`<f4`) array; the returned shape has
+/// `rows.len()` as its first dimension. For large arrays (images) read piece by piece.
+pub fn read_f32_rows(
+    store: &Path,
+    name: &str,
+    rows: std::ops::Range<usize>,
+) -> Result<Array<f32>, ZarrError> {
+    let arr = open(store, name)?;
+    let mut shape = shape_of(&arr);
+    let rerr = |reason: String| ZarrError::Read {
+        store: store.to_path_buf(),
+        array: name.to_string(),
+        reason,
+    };
+    if shape.is_empty() || rows.end > shape[0] || rows.start > rows.end {
+        return Err(rerr(format!("rows {rows:?} out of range for shape {shape:?}")));
+    }
+    if !arr.data_type().is::<Float32DataType>() {
+        return Err(unsupported(store, name, &arr, "f32 rows"));
+    }
+    let mut ranges = vec![rows.start as u64..rows.end as u64];
+    ranges.extend(shape.iter().skip(1).map(|&d| 0..d as u64));
+    let subset = zarrs::array::ArraySubset::new_with_ranges(&ranges);
+    let data: Vec<f32> = arr
+        .retrieve_array_subset(&subset)
+        .map_err(|e| rerr(e.to_string()))?;
+    shape[0] = rows.len();
+    Ok(Array { shape, data })
+}
+
 /// Read an integer array (any signed or unsigned int dtype) as `i64`.
 pub fn read_i64(store: &Path, name: &str) -> Result<Array<i64>, ZarrError> {
     let arr = open(store, name)?;

@@ -4,6 +4,7 @@
 //! success and constraint violations (the run-time obstacle of IPSO).
 
 pub mod maze;
+pub mod numpy_rng;
 pub mod pusht;
 
 /// What one environment step returns.

@@ -1,1 +1,22 @@
-//! PushT: a port of the pymunk reference environment onto rapier2d.
+//! PushT: a port of the pymunk reference environment onto rapier2d (see `spec/pusht.md`).
+//!
+//! [`PushT`] is the environment; [`PushTParams`] holds every number, defaulting to the
+//! reference's. Physics lives in [`world`], resets in [`reset`], coverage in [`coverage`],
+//! keypoints in [`keypoints`], pictures in [`render`], run-time obstacles in [`obstacle`].
+
+pub mod coverage;
+pub mod env;
+pub mod keypoints;
+pub mod obstacle;
+pub mod params;
+pub mod render;
+pub mod replay;
+pub mod reset;
+pub mod shape;
+pub mod world;
+
+pub use env::{PushT, PushTError, PushTObs};
+pub use obstacle::{Obstacle, ObstacleError, ObstacleSampler};
+pub use params::{ContactParams, PushTParams};
+pub use reset::ResetDraws;
+pub use shape::Pose;
