@@ -8,7 +8,11 @@ equivalent module below (same structure, parameter names and count); `--check DI
 DIR/model.safetensors into the module and compares with DIR/unet_io.safetensors.
 
     python bench/torch_unet.py [--configs small,large] [--batches 1,64,256,1024]
-                               [--check crates/ipso-policy/tests/fixtures/lerobot_tiny] [--out F]
+        [--module auto|lerobot|ours] [--check crates/ipso-policy/tests/fixtures/lerobot_tiny]
+        [--out F]
+
+LeRobot (pip `lerobot`) imports only with several of its dependencies installed (datasets,
+accelerate, imageio, deepdiff, av, diffusers, einops, torchvision, draccus).
 """
 
 import argparse
@@ -113,9 +117,15 @@ class Unet1d(nn.Module):
         return self.final_conv(x).transpose(1, 2)
 
 
+MODULE = "auto"
+
+
 def make(action_dim, cond_dim, down_dims, k, n_groups, step_dim, horizon):
-    """LeRobot's module when importable, else ours; returns (module, which)."""
+    """LeRobot's module when importable (and --module is not `ours`), else ours; returns
+    (module, which)."""
     try:
+        if MODULE == "ours":
+            raise ImportError("--module ours")
         from lerobot.configs.types import FeatureType, PolicyFeature
         from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
         from lerobot.policies.diffusion.modeling_diffusion import DiffusionConditionalUnet1d
@@ -129,6 +139,8 @@ def make(action_dim, cond_dim, down_dims, k, n_groups, step_dim, horizon):
         )
         return DiffusionConditionalUnet1d(cfg, cond_dim), "lerobot.DiffusionConditionalUnet1d"
     except Exception:  # noqa: BLE001 - any import/config failure falls back to ours
+        if MODULE == "lerobot":
+            raise
         return Unet1d(action_dim, cond_dim, down_dims, k, n_groups, step_dim), "bench.Unet1d"
 
 
@@ -171,7 +183,10 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--check", default=None)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--module", choices=["auto", "lerobot", "ours"], default="auto")
     a = ap.parse_args()
+    global MODULE
+    MODULE = a.module
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
     report = {"impl": "pytorch", "torch": torch.__version__, "threads": torch.get_num_threads()}

@@ -76,11 +76,11 @@ impl FastUnet {
         let offs = |w: usize| (0..n).map(|i| i * w).collect::<Vec<_>>();
         let mut hidden = vec![0.0f32; n * 4 * d];
         self.step1
-            .run(&emb, &offs(d), &mut hidden, &offs(4 * d), false);
+            .run(&emb, &offs(d), &mut hidden, &offs(4 * d), true);
         mish_slice(&mut hidden);
         let mut full = vec![0.0f32; n * fd];
         let mut fo = offs(fd);
-        self.step2.run(&hidden, &offs(4 * d), &mut full, &fo, false);
+        self.step2.run(&hidden, &offs(4 * d), &mut full, &fo, true);
         for i in 0..n {
             full[i * fd + d..(i + 1) * fd].copy_from_slice(&cond[i * cd..(i + 1) * cd]);
         }
@@ -89,7 +89,7 @@ impl FastUnet {
         let mut film = vec![0.0f32; n * w];
         let co = offs(w);
         fo.truncate(n);
-        self.film.run(&full, &fo, &mut film, &co, false);
+        self.film.run(&full, &fo, &mut film, &co, true);
         film
     }
 }

@@ -8,6 +8,9 @@ use super::embed::Keys;
 use super::norm::After;
 use super::unet::{FastUnet, ResBlock, Workspace};
 
+/// Most samples one thread runs through the network at a time.
+const MAX_CHUNK: usize = 64;
+
 /// What a chunk needs to find its FiLM rows.
 struct Film<'a> {
     /// FiLM rows of the distinct pairs.
@@ -114,8 +117,11 @@ impl FastUnet {
             return;
         }
         let per = self.cfg.horizon * self.cfg.action_dim;
-        let chunks = rayon::current_num_threads().clamp(1, nb);
-        let size = nb.div_ceil(chunks);
+        let threads = rayon::current_num_threads().max(1);
+        // One chunk per thread, but at most MAX_CHUNK samples so that a chunk's activations stay
+        // in cache; more chunks than threads also balance the load when cores are shared.
+        let size = nb.div_ceil(threads.min(nb)).min(MAX_CHUNK);
+        let chunks = nb.div_ceil(size);
         let work = |(i, out): (usize, &mut [f32])| {
             let lo = i * size;
             let n = out.len() / per;
@@ -130,7 +136,7 @@ impl FastUnet {
                 rows: film,
                 of: &of[lo..lo + n],
             };
-            ws.rows.split = chunks == 1 && rayon::current_num_threads() > 1;
+            ws.rows.split = chunks == 1 && threads > 1;
             self.run_chunk(&mut ws, &sample[lo * per..(lo + n) * per], &f, out);
             if let Ok(mut p) = self.pool.lock() {
                 p.push(ws);

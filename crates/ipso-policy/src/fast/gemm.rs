@@ -10,8 +10,9 @@ use super::kernel::{self, Init, MR, NR};
 
 /// Cache blocking over K (a 16-wide weight panel of `KC` rows is 16 KiB, L1-resident).
 const KC: usize = 256;
-/// Cache blocking over rows (the A rows of one block stay in L2 while the panels stream).
-const MC: usize = 192;
+/// Cache blocking over rows (the A rows of one block stay in L2 while the panels stream);
+/// 258 = 43 micro-tiles covers the 256 rows of a 64-sample chunk at T = 4.
+const MC: usize = 258;
 /// Multiply-adds above which a split product is worth two tasks.
 const SPLIT_WORK: usize = 1 << 20;
 
@@ -188,3 +189,78 @@ struct OutPtr(*mut f32);
 unsafe impl Send for OutPtr {}
 // SAFETY: as above.
 unsafe impl Sync for OutPtr {}
+
+#[cfg(test)]
+mod tests {
+    use super::PackedLinear;
+
+    fn naive(m: usize, k: usize, n: usize, a: &[f32], w: &[f32], b: &[f32]) -> Vec<f32> {
+        let mut c = vec![0.0f32; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                let s: f64 = (0..k)
+                    .map(|p| a[i * k + p] as f64 * w[p * n + j] as f64)
+                    .sum();
+                c[i * n + j] = s as f32 + b[j];
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn matches_naive_on_ragged_shapes() {
+        for &(m, k, n) in &[
+            (1, 1, 1),
+            (7, 300, 33),
+            (13, 257, 16),
+            (6, 512, 2),
+            (200, 40, 70),
+        ] {
+            let a: Vec<f32> = (0..m * k)
+                .map(|i| ((i * 7 % 13) as f32 - 6.0) / 7.0)
+                .collect();
+            let w: Vec<f32> = (0..k * n)
+                .map(|i| ((i * 5 % 11) as f32 - 5.0) / 9.0)
+                .collect();
+            let b: Vec<f32> = (0..n).map(|j| j as f32 * 0.1).collect();
+            let lin = PackedLinear::new(k, n, |p, j| w[p * n + j], &b);
+            let want = naive(m, k, n, &a, &w, &b);
+            for split in [false, true] {
+                let mut c = vec![f32::NAN; m * n];
+                let ao: Vec<usize> = (0..m).map(|i| i * k).collect();
+                let co: Vec<usize> = (0..m).map(|i| i * n).collect();
+                lin.run(&a, &ao, &mut c, &co, split);
+                for (x, y) in c.iter().zip(&want) {
+                    assert!(
+                        (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                        "{m}x{k}x{n}: {x} vs {y}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// `cargo test --release -p ipso-policy --lib gemm_rate -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn gemm_rate() {
+        let (m, k, n) = (1024, 1280, 256);
+        let a = vec![0.5f32; m * k];
+        let lin = PackedLinear::new(k, n, |p, j| ((p + j) % 7) as f32, &vec![0.0; n]);
+        let ao: Vec<usize> = (0..m).map(|i| i * k).collect();
+        let co: Vec<usize> = (0..m).map(|i| i * n).collect();
+        let mut c = vec![0.0f32; m * n];
+        for _ in 0..3 {
+            let t = std::time::Instant::now();
+            for _ in 0..20 {
+                lin.run(&a, &ao, &mut c, &co, false);
+            }
+            let s = t.elapsed().as_secs_f64() / 20.0;
+            println!(
+                "{m}x{k}x{n}: {:.2} ms, {:.1} GFLOP/s",
+                s * 1e3,
+                2.0 * (m * k * n) as f64 / s / 1e9
+            );
+        }
+    }
+}

@@ -10,9 +10,11 @@ use super::norm::GroupNormMish;
 /// Prefix of the U-Net's tensors in a LeRobot `DiffusionPolicy` checkpoint.
 pub const LEROBOT_PREFIX: &str = "diffusion.unet.";
 
+/// A tensor as (shape, row-major values).
+pub(crate) type Tensor = (Vec<usize>, Vec<f32>);
+
 /// A source of named tensors, told the expected shape: `Ok(None)` when absent.
-pub(crate) type Source<'a> =
-    dyn FnMut(&str, &[usize]) -> Result<Option<(Vec<usize>, Vec<f32>)>, FastError> + 'a;
+pub(crate) type Source<'a> = dyn FnMut(&str, &[usize]) -> Result<Option<Tensor>, FastError> + 'a;
 
 /// Fetches tensors under a prefix and checks them against expected shapes.
 pub(crate) struct Loader<'a> {
@@ -155,7 +157,7 @@ pub(crate) fn read_safetensors(path: &Path) -> Result<Vec<u8>, FastError> {
 pub(crate) fn safetensors_get(
     st: &safetensors::SafeTensors<'_>,
     name: &str,
-) -> Result<Option<(Vec<usize>, Vec<f32>)>, FastError> {
+) -> Result<Option<Tensor>, FastError> {
     let Ok(view) = st.tensor(name) else {
         return Ok(None);
     };
