@@ -80,7 +80,7 @@ impl Episodes {
 
     /// Check shapes, ordering and finiteness.
     pub fn validate(&self) -> Result<(), EpisodeError> {
-        if self.episode_ends.is_empty() || self.len() == 0 {
+        if self.episode_ends.is_empty() || self.is_empty() {
             return Err(EpisodeError::Empty);
         }
         if self.obs_dim == 0 || self.action_dim == 0 {
