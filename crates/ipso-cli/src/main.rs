@@ -18,6 +18,9 @@ struct Cli {
 enum Command {
     /// Train a diffusion policy from a TOML config.
     Train(cmd::train::TrainArgs),
+    /// Replay recorded demonstrations in the simulator and report the drift.
+    #[command(subcommand)]
+    Replay(cmd::replay::ReplayCommand),
     /// Benchmarks (policy, pusht).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
@@ -34,6 +37,7 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Train(a) => cmd::train::run(a),
+        Command::Replay(r) => cmd::replay::run(r),
         Command::Bench(b) => cmd::bench::run(b),
     }
 }

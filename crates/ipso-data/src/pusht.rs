@@ -19,7 +19,9 @@ pub const IMAGE_SIZE: usize = 96;
 #[derive(Debug, Error)]
 pub enum PushTDataError {
     /// Neither a path nor `IPSO_DATA_DIR` was given.
-    #[error("no PushT dataset given: pass a path to pusht_cchi_v7_replay.zarr or set IPSO_DATA_DIR to the folder holding pusht/")]
+    #[error(
+        "no PushT dataset given: pass a path to pusht_cchi_v7_replay.zarr or set IPSO_DATA_DIR to the folder holding pusht/"
+    )]
     NoPath,
     /// A Zarr array could not be read.
     #[error(transparent)]
@@ -200,15 +202,19 @@ impl PushTDataset {
     /// Episode `i`'s states as f64 rows.
     pub fn episode_states(&self, i: usize) -> Result<Vec<[f64; 5]>, PushTDataError> {
         let r = self.episode_range(i)?;
-        Ok(r.map(|t| std::array::from_fn(|k| self.state[t * 5 + k] as f64))
-            .collect())
+        Ok(
+            r.map(|t| std::array::from_fn(|k| self.state[t * 5 + k] as f64))
+                .collect(),
+        )
     }
 
     /// Episode `i`'s actions as f64 rows.
     pub fn episode_actions(&self, i: usize) -> Result<Vec<[f64; 2]>, PushTDataError> {
         let r = self.episode_range(i)?;
-        Ok(r.map(|t| std::array::from_fn(|k| self.action[t * 2 + k] as f64))
-            .collect())
+        Ok(
+            r.map(|t| std::array::from_fn(|k| self.action[t * 2 + k] as f64))
+                .collect(),
+        )
     }
 
     /// The keypoint observation of step `t`: 9 keypoints flattened + agent (x, y).

@@ -229,12 +229,15 @@ pub fn read_f32_rows(
         reason,
     };
     if shape.is_empty() || rows.end > shape[0] || rows.start > rows.end {
-        return Err(rerr(format!("rows {rows:?} out of range for shape {shape:?}")));
+        return Err(rerr(format!(
+            "rows {rows:?} out of range for shape {shape:?}"
+        )));
     }
     if !arr.data_type().is::<Float32DataType>() {
         return Err(unsupported(store, name, &arr, "f32 rows"));
     }
-    let mut ranges = vec![rows.start as u64..rows.end as u64];
+    let mut ranges = Vec::with_capacity(shape.len());
+    ranges.push(rows.start as u64..rows.end as u64);
     ranges.extend(shape.iter().skip(1).map(|&d| 0..d as u64));
     let subset = zarrs::array::ArraySubset::new_with_ranges(&ranges);
     let data: Vec<f32> = arr
@@ -360,8 +363,8 @@ fn write<T: zarrs::array::Element>(
     for depth in 0..parts.len() {
         let gpath = format!("/{}", parts[..depth].join("/"));
         let meta = GroupMetadata::V2(GroupMetadataV2::default());
-        let g = Group::new_with_metadata(fs.clone(), &gpath, meta)
-            .map_err(|e| werr(e.to_string()))?;
+        let g =
+            Group::new_with_metadata(fs.clone(), &gpath, meta).map_err(|e| werr(e.to_string()))?;
         g.store_metadata().map_err(|e| werr(e.to_string()))?;
     }
     let meta_json = serde_json::json!({

@@ -26,7 +26,10 @@ fn f32_and_i64_round_trip_with_groups() {
     assert_eq!(e.shape, vec![3]);
     assert_eq!(e.data, ends);
     // Integers are readable as f32 too.
-    assert_eq!(read_f32(&store, "meta/episode_ends").unwrap().data, vec![3.0, 5.0, 7.0]);
+    assert_eq!(
+        read_f32(&store, "meta/episode_ends").unwrap().data,
+        vec![3.0, 5.0, 7.0]
+    );
     // Zarr v2 layout, groups included, as Python zarr expects.
     assert!(store.join(".zgroup").is_file());
     assert!(store.join("data/.zgroup").is_file());
@@ -67,7 +70,10 @@ fn missing_array_is_a_clear_error() {
     let err = read_f32(&store, "data/state").unwrap_err();
     assert!(matches!(err, ZarrError::MissingArray { .. }), "{err}");
     let msg = err.to_string();
-    assert!(msg.contains("data/state") && msg.contains("s.zarr"), "{msg}");
+    assert!(
+        msg.contains("data/state") && msg.contains("s.zarr"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -100,8 +106,14 @@ fn float_array_is_not_read_as_i64() {
 #[test]
 fn bad_names_and_shapes_are_rejected() {
     let store = scratch("names").join("s.zarr");
-    assert!(matches!(write_f32(&store, "", &[], &[0]), Err(ZarrError::BadName { .. })));
-    assert!(matches!(read_f32(&store, "../etc"), Err(ZarrError::BadName { .. })));
+    assert!(matches!(
+        write_f32(&store, "", &[], &[0]),
+        Err(ZarrError::BadName { .. })
+    ));
+    assert!(matches!(
+        read_f32(&store, "../etc"),
+        Err(ZarrError::BadName { .. })
+    ));
     let err = write_f32(&store, "x", &[1.0, 2.0, 3.0], &[2, 2]).unwrap_err();
     assert!(matches!(err, ZarrError::ShapeMismatch { .. }), "{err}");
 }
@@ -122,7 +134,12 @@ fn reads_the_real_pusht_store() {
     let state = read_f32(&store, "data/state").unwrap();
     assert_eq!(state.shape, vec![25650, 5]);
     // Values are in the 512 px world (angles in radians).
-    assert!(state.data.iter().all(|v| v.is_finite() && (-1.0..=600.0).contains(v)));
+    assert!(
+        state
+            .data
+            .iter()
+            .all(|v| v.is_finite() && (-1.0..=600.0).contains(v))
+    );
     let act = read_f32(&store, "data/action").unwrap();
     assert_eq!(act.shape, vec![25650, 2]);
 }

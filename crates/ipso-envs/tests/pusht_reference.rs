@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use ipso_envs::pusht::coverage::coverage;
-use ipso_envs::pusht::render::render_image;
+use ipso_envs::pusht::render::{Scene, render_image};
 use ipso_envs::pusht::{Pose, PushT, PushTParams, ResetDraws};
 use serde_json::Value;
 
@@ -45,7 +45,10 @@ fn seeded_resets_match_the_reference_exactly() {
         let draws = ResetDraws::from_seed(seed as u32).as_array();
         let want = nums(&case["draws"]);
         for (a, b) in draws.iter().zip(&want) {
-            assert!((a - b).abs() <= 1e-12, "seed {seed}: draws {draws:?} vs {want:?}");
+            assert!(
+                (a - b).abs() <= 1e-12,
+                "seed {seed}: draws {draws:?} vs {want:?}"
+            );
         }
         let obs = env.try_reset(seed).unwrap();
         let want = nums(&case["reset_state"]);
@@ -55,14 +58,22 @@ fn seeded_resets_match_the_reference_exactly() {
             } else {
                 obs.state[i] - want[i]
             };
-            assert!(d.abs() <= 1e-9, "seed {seed}: state {:?} vs {want:?}", obs.state);
+            assert!(
+                d.abs() <= 1e-9,
+                "seed {seed}: state {:?} vs {want:?}",
+                obs.state
+            );
         }
         let want = nums(&case["reset_keypoint_obs"]);
         for (a, b) in obs.keypoints.iter().zip(&want) {
             assert!((a - b).abs() <= 1e-6, "seed {seed}: keypoints {a} vs {b}");
         }
         let want = case["reset_coverage"].as_f64().unwrap();
-        assert!((obs.coverage - want).abs() <= 1e-9, "seed {seed}: coverage {} vs {want}", obs.coverage);
+        assert!(
+            (obs.coverage - want).abs() <= 1e-9,
+            "seed {seed}: coverage {} vs {want}",
+            obs.coverage
+        );
     }
 }
 
@@ -93,7 +104,8 @@ fn coverage_at_the_goal_pose_is_one() {
 fn pd_law_matches_the_spec_check() {
     let mut env = PushT::new(PushTParams::default());
     // Block far away so nothing touches the agent.
-    env.reset_to_state([100.0, 100.0, 400.0, 300.0, 0.0]).unwrap();
+    env.reset_to_state([100.0, 100.0, 400.0, 300.0, 0.0])
+        .unwrap();
     let step = env.try_step([200.0, 100.0]).unwrap();
     let (p, v) = env.agent();
     assert!((p[0] - 129.56717859).abs() < 1e-6, "{p:?}");
@@ -114,12 +126,20 @@ fn scripted_agent_trajectories_match_and_block_errors_are_reported() {
         env.try_reset(seed).unwrap();
         let mut max_pos: f64 = 0.0;
         let mut max_ang: f64 = 0.0;
-        for (a, s) in case["actions"].as_array().unwrap().iter().zip(case["states"].as_array().unwrap()) {
+        for (a, s) in case["actions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(case["states"].as_array().unwrap())
+        {
             let a = nums(a);
             let s = nums(s);
             let st = env.try_step([a[0], a[1]]).unwrap().obs.state;
             // The agent is kinematic: its trajectory is exact whatever the block does.
-            assert!((st[0] - s[0]).abs() < 1e-6 && (st[1] - s[1]).abs() < 1e-6, "seed {seed}");
+            assert!(
+                (st[0] - s[0]).abs() < 1e-6 && (st[1] - s[1]).abs() < 1e-6,
+                "seed {seed}"
+            );
             max_pos = max_pos.max(((st[2] - s[2]).powi(2) + (st[3] - s[3]).powi(2)).sqrt());
             max_ang = max_ang.max(angle_diff(st[4], s[4]).abs());
         }
@@ -131,17 +151,30 @@ fn scripted_agent_trajectories_match_and_block_errors_are_reported() {
     println!("{within} of {} cases within 2 px", cases.len());
 }
 
-/// Mean absolute error (0–255) between our 96 x 96 render of each case's reset and its PNG.
+/// Mean absolute error (0–255) between our 96 x 96 render of each case's final recorded state
+/// (the state the reference rendered) and its PNG.
 #[test]
 fn renders_match_the_reference_pngs() {
     let r = reference();
     let params = PushTParams::default();
-    let mut env = PushT::new(params.clone());
+    let goal = Pose::new(
+        params.goal_pose[0],
+        params.goal_pose[1],
+        params.goal_pose[2],
+    );
     let mut worst: f64 = 0.0;
     for case in r["cases"].as_array().unwrap() {
         let seed = case["seed"].as_u64().unwrap();
-        env.try_reset(seed).unwrap();
-        let ours = render_image(&env.scene(), 96);
+        let last = nums(case["states"].as_array().unwrap().last().unwrap());
+        let scene = Scene {
+            params: &params,
+            agent: [last[0], last[1]],
+            block: Pose::new(last[2], last[3], last[4]),
+            goal,
+            obstacles: &[],
+            action: None,
+        };
+        let ours = render_image(&scene, 96);
         let file = case["image_96"].as_str().unwrap();
         let png = image::open(fixtures().join(file)).unwrap().to_rgb8();
         assert_eq!(png.dimensions(), (96, 96));

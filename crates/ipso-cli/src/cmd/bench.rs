@@ -5,9 +5,14 @@ use clap::Subcommand;
 
 /// Which benchmark to run.
 #[derive(Subcommand)]
-pub enum BenchCommand {}
+pub enum BenchCommand {
+    /// PushT env steps per second, state and image observations.
+    Pusht(super::bench_pusht::BenchPushtArgs),
+}
 
 /// Run a benchmark.
 pub fn run(cmd: BenchCommand) -> Result<()> {
-    match cmd {}
+    match cmd {
+        BenchCommand::Pusht(a) => super::bench_pusht::run(a),
+    }
 }

@@ -67,7 +67,11 @@ pub struct PushT {
 impl PushT {
     /// A new environment (at the state of seed 0 until the first reset).
     pub fn new(params: PushTParams) -> Self {
-        let goal = Pose::new(params.goal_pose[0], params.goal_pose[1], params.goal_pose[2]);
+        let goal = Pose::new(
+            params.goal_pose[0],
+            params.goal_pose[1],
+            params.goal_pose[2],
+        );
         let world = World::new(&params, [256.0, 400.0], Pose::new(256.0, 300.0, 0.0));
         let mut env = Self {
             params,
@@ -109,7 +113,10 @@ impl PushT {
             d.angle,
             self.params.block_cog,
         );
-        self.place([d.agent_x as f64, d.agent_y as f64], Pose::new(o[0], o[1], d.angle))
+        self.place(
+            [d.agent_x as f64, d.agent_y as f64],
+            Pose::new(o[0], o[1], d.angle),
+        )
     }
 
     /// Reset to a recorded state `[ax, ay, bx, by, angle]` with the block's angle set before
@@ -151,10 +158,15 @@ impl PushT {
         let (kp, kv, dt) = (p.k_p, p.k_v, p.dt);
         let mut violation = None;
         for _ in 0..p.substeps {
-            for i in 0..2 {
-                let acc = kp * (action[i] - self.agent_pos[i]) + kv * (0.0 - self.agent_vel[i]);
-                self.agent_vel[i] += acc * dt;
-                self.agent_pos[i] += self.agent_vel[i] * dt;
+            for ((p, v), a) in self
+                .agent_pos
+                .iter_mut()
+                .zip(&mut self.agent_vel)
+                .zip(action)
+            {
+                let acc = kp * (a - *p) + kv * (0.0 - *v);
+                *v += acc * dt;
+                *p += *v * dt;
             }
             self.world.substep(self.agent_pos, self.agent_vel);
             if violation.is_none() && self.touches_obstacle() {
@@ -220,6 +232,11 @@ impl PushT {
     /// Env steps since the last reset.
     pub fn steps(&self) -> usize {
         self.steps
+    }
+
+    /// True once the episode has used its step limit (`max_steps`, 300 by default).
+    pub fn truncated(&self) -> bool {
+        self.steps >= self.params.max_steps
     }
 
     /// Replace the run-time obstacles (kept across resets until replaced).

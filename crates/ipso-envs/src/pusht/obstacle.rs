@@ -110,7 +110,9 @@ impl Default for ObstacleSampler {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ObstacleError {
     /// Rejection sampling found no valid spot.
-    #[error("no obstacle placement found in {tries} tries (radius {radius} px, within {max_distance} px of block and goal)")]
+    #[error(
+        "no obstacle placement found in {tries} tries (radius {radius} px, within {max_distance} px of block and goal)"
+    )]
     NoPlacement {
         /// Attempts made.
         tries: usize,
@@ -138,7 +140,8 @@ impl ObstacleSampler {
         };
         let dist = |p: P2| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2)).sqrt();
         let m = self.world_margin + self.radius;
-        let inside = (m..=self.world_size - m).contains(&c[0]) && (m..=self.world_size - m).contains(&c[1]);
+        let inside =
+            (m..=self.world_size - m).contains(&c[0]) && (m..=self.world_size - m).contains(&c[1]);
         inside
             && !o.touches(agent, agent_radius, block)
             && t_signed_distance(c, goal) >= o.radius

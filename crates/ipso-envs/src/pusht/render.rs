@@ -164,7 +164,12 @@ impl Canvas {
 
 /// Bounding box [x0, y0, x1, y1] of points, grown by `pad`.
 fn bbox(p: &[P2], pad: f64) -> [f64; 4] {
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
     for q in p {
         b[0] = b[0].min(q[0]);
         b[1] = b[1].min(q[1]);
@@ -206,22 +211,26 @@ pub fn render_image(s: &Scene<'_>, size: usize) -> Vec<u8> {
     coords.sort_unstable();
     coords.dedup();
     let pos = |i: usize| coords.binary_search(&i).unwrap_or(0);
+    // Per output index: grid positions of the two taps and the left tap's weight.
+    let idx: Vec<(usize, usize, i32)> =
+        taps.iter().map(|&(i, w)| (pos(i), pos(i + 1), w)).collect();
     let grid: Vec<f64> = coords.iter().map(|&c| c as f64).collect();
     let mut canvas = Canvas::new(grid.clone(), grid);
     canvas.scene(s);
     let n = coords.len();
+    let pix = &canvas.pix;
     let mut out = vec![0u8; size * size * 3];
-    for (dy, &(sy, wy0)) in taps.iter().enumerate() {
-        let (r0, r1) = (pos(sy) * n, pos(sy + 1) * n);
+    for (dy, &(y0, y1, wy0)) in idx.iter().enumerate() {
+        let (r0, r1) = (y0 * n, y1 * n);
         let wy1 = 2048 - wy0;
-        for (dx, &(sx, wx0)) in taps.iter().enumerate() {
-            let (c0, c1) = (pos(sx), pos(sx + 1));
+        for (dx, &(c0, c1, wx0)) in idx.iter().enumerate() {
             let wx1 = 2048 - wx0;
-            for ch in 0..3 {
-                let h0 = canvas.pix[r0 + c0][ch] as i32 * wx0 + canvas.pix[r0 + c1][ch] as i32 * wx1;
-                let h1 = canvas.pix[r1 + c0][ch] as i32 * wx0 + canvas.pix[r1 + c1][ch] as i32 * wx1;
-                let v = (h0 as i64 * wy0 as i64 + h1 as i64 * wy1 as i64 + (1 << 21)) >> 22;
-                out[(dy * size + dx) * 3 + ch] = v.clamp(0, 255) as u8;
+            let o = &mut out[(dy * size + dx) * 3..(dy * size + dx) * 3 + 3];
+            for (ch, v) in o.iter_mut().enumerate() {
+                let h0 = pix[r0 + c0][ch] as i32 * wx0 + pix[r0 + c1][ch] as i32 * wx1;
+                let h1 = pix[r1 + c0][ch] as i32 * wx0 + pix[r1 + c1][ch] as i32 * wx1;
+                let acc = (h0 as i64 * wy0 as i64 + h1 as i64 * wy1 as i64 + (1 << 21)) >> 22;
+                *v = acc.clamp(0, 255) as u8;
             }
         }
     }

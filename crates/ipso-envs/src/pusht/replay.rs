@@ -87,7 +87,11 @@ pub fn summarize(stats: &[ReplayStats], tol: f64) -> (f64, f64, f64) {
         // Linear interpolation between order statistics (numpy's default percentile).
         let x = p * (m.len() - 1) as f64;
         let (i, f) = (x.floor() as usize, x - x.floor());
-        if i + 1 < m.len() { m[i] * (1.0 - f) + m[i + 1] * f } else { m[i] }
+        if i + 1 < m.len() {
+            m[i] * (1.0 - f) + m[i + 1] * f
+        } else {
+            m[i]
+        }
     };
     let ok = stats
         .iter()

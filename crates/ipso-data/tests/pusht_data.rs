@@ -1,0 +1,131 @@
+//! The PushT store loader on small synthetic stores (shapes, errors), and — with
+//! IPSO_DATA_DIR — the real demonstrations and their replay in the rapier port.
+
+use std::path::{Path, PathBuf};
+
+use ipso_data::pusht::{PushTDataError, PushTDataset};
+use ipso_data::zarr::{write_f32, write_i64};
+use ipso_envs::pusht::replay::{replay, summarize};
+use ipso_envs::pusht::{PushT, PushTParams};
+
+/// A fresh folder for one test.
+fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ipso-pusht-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d.join("s.zarr")
+}
+
+/// Write a consistent store of `n` steps cut at `ends`.
+fn write_store(store: &Path, n: usize, ends: &[i64]) {
+    let state: Vec<f32> = (0..n * 5).map(|i| i as f32).collect();
+    let action: Vec<f32> = (0..n * 2).map(|i| 1000.0 + i as f32).collect();
+    let kp: Vec<f32> = (0..n * 18).map(|i| -(i as f32)).collect();
+    write_f32(store, "data/state", &state, &[n, 5]).unwrap();
+    write_f32(store, "data/action", &action, &[n, 2]).unwrap();
+    write_f32(store, "data/keypoint", &kp, &[n, 9, 2]).unwrap();
+    write_i64(store, "meta/episode_ends", ends, &[ends.len()]).unwrap();
+}
+
+#[test]
+fn loads_a_synthetic_store_into_episodes() {
+    let store = scratch("ok");
+    write_store(&store, 7, &[3, 7]);
+    let ds = PushTDataset::load(&store, false).unwrap();
+    assert_eq!(ds.num_episodes(), 2);
+    assert_eq!(ds.episode_range(1).unwrap(), 3..7);
+    assert_eq!(
+        ds.episode_states(1).unwrap()[0],
+        [15.0, 16.0, 17.0, 18.0, 19.0]
+    );
+    assert_eq!(ds.episode_actions(0).unwrap()[2], [1004.0, 1005.0]);
+    // Keypoint observation of step 1: its 18 keypoint values, then agent x, y.
+    let o = ds.keypoint_obs(1);
+    assert_eq!(o[0], -18.0);
+    assert_eq!(o[17], -35.0);
+    assert_eq!((o[18], o[19]), (5.0, 6.0));
+    let eps = ds.to_keypoint_episodes().unwrap();
+    assert_eq!((eps.obs_dim, eps.action_dim, eps.len()), (20, 2, 7));
+    assert!(matches!(
+        ds.episode_range(2),
+        Err(PushTDataError::NoEpisode { .. })
+    ));
+}
+
+#[test]
+fn malformed_stores_give_clear_errors() {
+    let store = scratch("missing");
+    let err = PushTDataset::load(&store, false).unwrap_err();
+    assert!(err.to_string().contains("does not exist"), "{err}");
+
+    let store = scratch("shape");
+    write_store(&store, 4, &[4]);
+    write_f32(&store, "data/state", &[0.0; 12], &[4, 3]).unwrap();
+    let err = PushTDataset::load(&store, false).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PushTDataError::Shape {
+                array: "data/state",
+                ..
+            }
+        ),
+        "{err}"
+    );
+
+    let store = scratch("ends");
+    write_store(&store, 5, &[2, 4]);
+    let err = PushTDataset::load(&store, false).unwrap_err();
+    assert!(matches!(err, PushTDataError::EpisodeEnds { .. }), "{err}");
+
+    let store = scratch("order");
+    write_store(&store, 5, &[3, 3, 5]);
+    let err = PushTDataset::load(&store, false).unwrap_err();
+    assert!(matches!(err, PushTDataError::EpisodeEnds { .. }), "{err}");
+
+    let store = scratch("noaction");
+    write_store(&store, 3, &[3]);
+    std::fs::remove_dir_all(store.join("data/action")).unwrap();
+    let err = PushTDataset::load(&store, false).unwrap_err();
+    assert!(err.to_string().contains("data/action"), "{err}");
+}
+
+/// The real store, when IPSO_DATA_DIR is set.
+fn real_store() -> PathBuf {
+    ipso_data::pusht::store_path(None).expect("set IPSO_DATA_DIR")
+}
+
+#[test]
+#[ignore = "needs the PushT dataset: set IPSO_DATA_DIR"]
+fn real_store_has_206_demonstrations_with_images() {
+    let ds = PushTDataset::load(&real_store(), true).unwrap();
+    assert_eq!(ds.num_episodes(), 206);
+    assert_eq!(ds.len(), 25650);
+    let img = ds.img.as_ref().unwrap();
+    assert_eq!(img.len(), 25650 * 96 * 96 * 3);
+    // The frames show a white canvas: most bytes are 255.
+    let white = img[..96 * 96 * 3].iter().filter(|&&v| v == 255).count();
+    assert!(white > 96 * 96 * 3 / 2, "{white}");
+}
+
+#[test]
+#[ignore = "needs the PushT dataset: set IPSO_DATA_DIR"]
+fn replay_of_a_subset_meets_the_acceptance_bounds() {
+    let ds = PushTDataset::load(&real_store(), false).unwrap();
+    let mut env = PushT::new(PushTParams::default());
+    let stats: Vec<_> = (0..ds.num_episodes())
+        .step_by(5)
+        .map(|i| {
+            let s = ds.episode_states(i).unwrap();
+            let a = ds.episode_actions(i).unwrap();
+            replay(&mut env, &s, &a, |_| {}).unwrap()
+        })
+        .collect();
+    let (median, p90, cov_ok) = summarize(&stats, 0.05);
+    println!(
+        "{} episodes: median {median:.3} px, p90 {p90:.3} px, coverage ok {cov_ok:.3}",
+        stats.len()
+    );
+    assert!(median <= 1.0, "median {median}");
+    assert!(p90 <= 2.0, "p90 {p90}");
+    assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
+}
