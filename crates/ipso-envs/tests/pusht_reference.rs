@@ -190,3 +190,23 @@ fn renders_match_the_reference_pngs() {
     }
     assert!(worst <= 3.0, "worst render MAE {worst}");
 }
+
+#[test]
+fn same_seed_and_actions_give_the_same_episode_through_the_env_trait() {
+    use ipso_envs::Env;
+    let run = || {
+        let mut env = PushT::new(PushTParams::default());
+        let mut out = vec![env.reset(100_003).state];
+        for k in 0..60 {
+            // Sweep the agent through the block's neighbourhood so contacts happen.
+            let t = k as f64 * 0.2;
+            let s = env.step(&[256.0 + 150.0 * t.cos(), 256.0 + 150.0 * t.sin()]);
+            out.push(s.obs.state);
+        }
+        out
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a, b);
+    // The block did move (the sweep pushed it), so the comparison covered contacts.
+    assert!((a[0][2] - a[60][2]).abs() + (a[0][3] - a[60][3]).abs() > 1.0);
+}
