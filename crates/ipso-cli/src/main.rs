@@ -16,6 +16,9 @@ struct Cli {
 /// The subcommands. Each lives in its own module under `cmd/`.
 #[derive(Subcommand)]
 enum Command {
+    /// Generate demonstration datasets (maze expert) into Zarr stores.
+    #[command(subcommand)]
+    Collect(cmd::collect::CollectCommand),
     /// Train a diffusion policy from a TOML config.
     Train(cmd::train::TrainArgs),
     /// Replay recorded demonstrations in the simulator and report the drift.
@@ -36,6 +39,7 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Collect(c) => cmd::collect::run(c),
         Command::Train(a) => cmd::train::run(a),
         Command::Replay(r) => cmd::replay::run(r),
         Command::Bench(b) => cmd::bench::run(b),

@@ -2,5 +2,6 @@
 
 pub mod bench;
 pub mod bench_pusht;
+pub mod collect;
 pub mod replay;
 pub mod train;
