@@ -16,6 +16,9 @@ struct Cli {
 /// The subcommands. Each lives in its own module under `cmd/`.
 #[derive(Subcommand)]
 enum Command {
+    /// Generate demonstration datasets (maze expert) into Zarr stores.
+    #[command(subcommand)]
+    Collect(cmd::collect::CollectCommand),
     /// Run one maze episode with the shipped policy and write its picture (demo.png).
     Demo(cmd::demo::DemoArgs),
     /// Evaluate a method on seeded trials.
@@ -23,6 +26,9 @@ enum Command {
     Eval(EvalCommand),
     /// Train a diffusion policy from a TOML config.
     Train(cmd::train::TrainArgs),
+    /// Replay recorded demonstrations in the simulator and report the drift.
+    #[command(subcommand)]
+    Replay(cmd::replay::ReplayCommand),
     /// Benchmarks (policy, pusht).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
@@ -45,9 +51,11 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Collect(c) => cmd::collect::run(c),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Eval(EvalCommand::Maze(a)) => cmd::eval_maze::run(a),
         Command::Train(a) => cmd::train::run(a),
+        Command::Replay(r) => cmd::replay::run(r),
         Command::Bench(b) => cmd::bench::run(b),
     }
 }

@@ -8,11 +8,14 @@ use clap::Subcommand;
 pub enum BenchCommand {
     /// U-Net forward, DDIM sampling and a training step.
     Policy(super::bench_policy::BenchPolicyArgs),
+    /// PushT env steps per second, state and image observations.
+    Pusht(super::bench_pusht::BenchPushtArgs),
 }
 
 /// Run a benchmark.
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Policy(a) => super::bench_policy::run(a),
+        BenchCommand::Pusht(a) => super::bench_pusht::run(a),
     }
 }

@@ -2,7 +2,10 @@
 
 pub mod bench;
 pub mod bench_policy;
+pub mod bench_pusht;
+pub mod collect;
 pub mod datasets;
 pub mod demo;
 pub mod eval_maze;
+pub mod replay;
 pub mod train;
