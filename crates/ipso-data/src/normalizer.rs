@@ -21,7 +21,7 @@ pub struct MinMaxNormalizer {
 impl MinMaxNormalizer {
     /// Fit on row-major (N, dim) data. Fails on empty or non-finite input.
     pub fn fit(data: &[f32], dim: usize) -> Result<Self, String> {
-        if dim == 0 || data.is_empty() || data.len() % dim != 0 {
+        if dim == 0 || data.is_empty() || !data.len().is_multiple_of(dim) {
             return Err(format!(
                 "cannot fit a normaliser on {} values of width {dim}",
                 data.len()

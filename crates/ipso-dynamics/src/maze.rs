@@ -55,7 +55,12 @@ mod tests {
         let m = MazeDynamics { max_step: 0.2 };
         let mut out = Vec::new();
         // Two sequences of two steps; the second's first step is too long and gets clipped.
-        m.predict(&[1.0, 2.0], &[0.1, 0.0, 0.0, 0.1, 0.6, 0.8, 0.0, 0.0], 2, &mut out);
+        m.predict(
+            &[1.0, 2.0],
+            &[0.1, 0.0, 0.0, 0.1, 0.6, 0.8, 0.0, 0.0],
+            2,
+            &mut out,
+        );
         let want = [1.1, 2.0, 1.1, 2.1, 1.12, 2.16, 1.12, 2.16];
         for (a, b) in out.iter().zip(want) {
             assert!((a - b).abs() < 1e-6, "{a} vs {b}");

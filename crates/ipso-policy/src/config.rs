@@ -47,7 +47,7 @@ impl UnetConfig {
             return Err("action_dim, horizon and down_dims must be non-empty/positive".into());
         }
         let levels = self.down_dims.len() as u32;
-        if self.horizon % 2usize.pow(levels - 1) != 0 {
+        if !self.horizon.is_multiple_of(2usize.pow(levels - 1)) {
             return Err(format!(
                 "horizon {} must be divisible by 2^{} for {} down stages",
                 self.horizon,
@@ -55,17 +55,17 @@ impl UnetConfig {
                 levels
             ));
         }
-        if self.kernel_size % 2 == 0 {
+        if self.kernel_size.is_multiple_of(2) {
             return Err(format!("kernel_size {} must be odd", self.kernel_size));
         }
-        if self.step_embed_dim < 4 || self.step_embed_dim % 2 != 0 {
+        if self.step_embed_dim < 4 || !self.step_embed_dim.is_multiple_of(2) {
             return Err(format!(
                 "step_embed_dim {} must be even and >= 4",
                 self.step_embed_dim
             ));
         }
         for &d in &self.down_dims {
-            if self.n_groups == 0 || d % self.n_groups != 0 {
+            if self.n_groups == 0 || !d.is_multiple_of(self.n_groups) {
                 return Err(format!(
                     "channel width {d} is not divisible by n_groups {}",
                     self.n_groups

@@ -3,6 +3,7 @@
 
 use crate::config::UnetConfig;
 use crate::error::{PolicyError, Result, check_finite, io_err};
+use crate::fast::FastUnet;
 use crate::schedule::{NoiseSchedule, ScheduleConfig, randn};
 use crate::tensors::{read_tensor_file, write_tensor_file};
 use crate::unet::{ConditionalUnet1d, named_tensors, unet_from_tensors};
@@ -10,7 +11,6 @@ use burn::tensor::{Device, Tensor, TensorData};
 use ipso_data::normalizer::MinMaxNormalizer;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
-use crate::fast::FastUnet;
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -156,7 +156,7 @@ impl DiffusionPolicy {
 
     /// Normalise raw observation histories (B, To · obs_dim) into conditions.
     pub fn normalize_obs(&self, obs: &[f32]) -> Result<Vec<f32>> {
-        if obs.is_empty() || obs.len() % self.cond_dim() != 0 {
+        if obs.is_empty() || !obs.len().is_multiple_of(self.cond_dim()) {
             return Err(PolicyError::Shape(format!(
                 "observation history has {} values, expected a multiple of {} (To={} x obs_dim={})",
                 obs.len(),
@@ -200,12 +200,7 @@ impl DiffusionPolicy {
     }
 
     /// ε_θ on the burn reference path (same contract as [`Self::predict_noise`]).
-    pub fn predict_noise_reference(
-        &self,
-        x: &[f32],
-        timesteps: &[f32],
-        cond: &[f32],
-    ) -> Vec<f32> {
+    pub fn predict_noise_reference(&self, x: &[f32], timesteps: &[f32], cond: &[f32]) -> Vec<f32> {
         let b = timesteps.len();
         let (h, a) = (self.horizon(), self.action_dim());
         let xt = Tensor::<3>::from_data(TensorData::new(x.to_vec(), [b, h, a]), &self.device);
@@ -236,7 +231,10 @@ impl DiffusionPolicy {
         let ts = self.schedule.ddim_timesteps(self.meta.schedule.ddim_steps);
         for (i, &t) in ts.iter().enumerate() {
             let eps = self.predict_noise(&x, &vec![t as f32; rows], &conds);
-            x = self.schedule.ddim_step(&x, &eps, t, ts.get(i + 1).copied()).0;
+            x = self
+                .schedule
+                .ddim_step(&x, &eps, t, ts.get(i + 1).copied())
+                .0;
         }
         x
     }

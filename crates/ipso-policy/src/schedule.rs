@@ -45,7 +45,9 @@ pub struct NoiseSchedule {
 
 /// ᾱ(t) of the cosine schedule, t ∈ [0, 1].
 fn cosine_alpha_bar(t: f64) -> f64 {
-    ((t + 0.008) / 1.008 * std::f64::consts::FRAC_PI_2).cos().powi(2)
+    ((t + 0.008) / 1.008 * std::f64::consts::FRAC_PI_2)
+        .cos()
+        .powi(2)
 }
 
 impl NoiseSchedule {
@@ -128,7 +130,10 @@ impl NoiseSchedule {
     pub fn x0_estimate(&self, x_t: &[f32], eps: &[f32], t: usize) -> Vec<f32> {
         let a = self.ac(t);
         let (sa, sb) = (a.sqrt(), (1.0 - a).sqrt());
-        x_t.iter().zip(eps).map(|(&x, &e)| (x - sb * e) / sa).collect()
+        x_t.iter()
+            .zip(eps)
+            .map(|(&x, &e)| (x - sb * e) / sa)
+            .collect()
     }
 
     fn clipped_x0(&self, x_t: &[f32], eps: &[f32], t: usize) -> Vec<f32> {
@@ -192,12 +197,18 @@ impl NoiseSchedule {
         let ap = prev_t.map_or(1.0, |p| self.ac(p));
         let x0 = self.clipped_x0(x_t, eps, t);
         let (sa, sb) = (ap.sqrt(), (1.0 - ap).sqrt());
-        let prev = x0.iter().zip(eps).map(|(&x0i, &e)| sa * x0i + sb * e).collect();
+        let prev = x0
+            .iter()
+            .zip(eps)
+            .map(|(&x0i, &e)| sa * x0i + sb * e)
+            .collect();
         (prev, x0)
     }
 }
 
 /// Draw `n` standard normal values.
 pub fn randn(rng: &mut impl Rng, n: usize) -> Vec<f32> {
-    (0..n).map(|_| rng.sample::<f32, _>(StandardNormal)).collect()
+    (0..n)
+        .map(|_| rng.sample::<f32, _>(StandardNormal))
+        .collect()
 }

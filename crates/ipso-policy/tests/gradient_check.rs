@@ -30,7 +30,11 @@ struct Problem {
 
 fn problem() -> Problem {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let mut draw = |n: usize| (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect::<Vec<_>>();
+    let mut draw = |n: usize| {
+        (0..n)
+            .map(|_| rng.random_range(-1.0f32..1.0))
+            .collect::<Vec<_>>()
+    };
     Problem {
         x: draw(2 * 8 * 2),
         cond: draw(2 * 3),
@@ -48,7 +52,10 @@ fn loss(model: &ConditionalUnet1d, p: &Problem, device: &Device) -> Tensor<1> {
 }
 
 fn value(model: &ConditionalUnet1d, p: &Problem) -> f64 {
-    loss(model, p, &Device::flex()).into_data().try_to_vec::<f32>().unwrap()[0] as f64
+    loss(model, p, &Device::flex())
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap()[0] as f64
 }
 
 /// Analytic gradients of every parameter, visit order.
@@ -87,7 +94,10 @@ fn check(model: &ConditionalUnet1d, p: &Problem, grads: &[Vec<f32>]) -> (f64, St
             let an = grads[i][j] as f64;
             let excess = (fd - an).abs() - (2e-2 * fd.abs().max(an.abs()) + 2e-3);
             if excess > worst.0 {
-                worst = (excess, format!("{}[{j}]: fd {fd} vs autodiff {an}", names[i].name));
+                worst = (
+                    excess,
+                    format!("{}[{j}]: fd {fd} vs autodiff {an}", names[i].name),
+                );
             }
         }
     }
@@ -98,8 +108,17 @@ fn check(model: &ConditionalUnet1d, p: &Problem, grads: &[Vec<f32>]) -> (f64, St
 fn autodiff_gradients_match_finite_differences() {
     let model = reset_parameters(ConditionalUnet1d::new(&tiny(), &Device::flex()), 5);
     let kinds: Vec<String> = named_tensors(&model).into_iter().map(|t| t.name).collect();
-    for needle in ["up_modules.0.2.weight", "residual_conv", "block.1.weight", "cond_encoder", "diffusion_step_encoder"] {
-        assert!(kinds.iter().any(|k| k.contains(needle)), "{needle} is covered");
+    for needle in [
+        "up_modules.0.2.weight",
+        "residual_conv",
+        "block.1.weight",
+        "cond_encoder",
+        "diffusion_step_encoder",
+    ] {
+        assert!(
+            kinds.iter().any(|k| k.contains(needle)),
+            "{needle} is covered"
+        );
     }
     let p = problem();
     let grads = analytic(&model, &p);

@@ -7,7 +7,9 @@ use ipso_policy::unet::{named_tensors, unet_from_tensors};
 use std::path::PathBuf;
 
 fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/lerobot_tiny").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/lerobot_tiny")
+        .join(name)
 }
 
 fn tiny_config() -> UnetConfig {

@@ -4,7 +4,10 @@ use ipso_policy::schedule::{NoiseSchedule, ScheduleConfig};
 use serde_json::Value;
 
 fn reference() -> Value {
-    let p = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/ddpm_reference.json");
+    let p = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/ddpm_reference.json"
+    );
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
@@ -18,7 +21,10 @@ fn floats(v: &Value) -> Vec<f32> {
 
 fn max_err(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
 
 const TOL: f32 = 1e-6;
@@ -59,7 +65,10 @@ fn ddpm_x0_estimates_and_variances_match() {
     for step in r["ddpm_steps"].as_array().unwrap() {
         let t = step["t"].as_u64().unwrap() as usize;
         let (_, x0) = s.ddpm_step(&x, &e, t, &zeros);
-        assert!(max_err(&x0, &floats(&step["pred_original_sample"])) <= TOL, "t={t}");
+        assert!(
+            max_err(&x0, &floats(&step["pred_original_sample"])) <= TOL,
+            "t={t}"
+        );
         let var = step["variance"].as_f64().unwrap();
         assert!((s.ddpm_variance(t) - var).abs() <= 1e-6, "t={t}");
     }
@@ -78,7 +87,10 @@ fn ddim_steps_match() {
         let (prev, x0) = s.ddim_step(&x, &e, t, ts.get(i + 1).copied());
         let ep = max_err(&prev, &floats(&step["prev_sample"]));
         assert!(ep <= TOL, "t={t}: {ep}");
-        assert!(max_err(&x0, &floats(&step["pred_original_sample"])) <= TOL, "t={t}");
+        assert!(
+            max_err(&x0, &floats(&step["pred_original_sample"])) <= TOL,
+            "t={t}"
+        );
     }
 }
 

@@ -97,7 +97,10 @@ fn resumed_run_equals_uninterrupted_run() {
     let pb = DiffusionPolicy::load(&tmp.join("split/policy")).unwrap();
     let x = vec![0.1f32; H * 2];
     let c = vec![0.0f32; 2];
-    let (ea, eb) = (pa.predict_noise(&x, &[5.0], &c), pb.predict_noise(&x, &[5.0], &c));
+    let (ea, eb) = (
+        pa.predict_noise(&x, &[5.0], &c),
+        pb.predict_noise(&x, &[5.0], &c),
+    );
     assert!(ea.iter().zip(&eb).all(|(u, v)| (u - v).abs() <= 1e-6));
     let _ = std::fs::remove_dir_all(&tmp);
 }

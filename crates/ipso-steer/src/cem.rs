@@ -66,7 +66,10 @@ pub fn cem_optimize(
         let mut pop: Vec<f32> = Vec::with_capacity(cfg.population * d);
         if it == 0 {
             for s in seeds.iter().take(cfg.population) {
-                pop.extend(s.iter().map(|v| v.clamp(cfg.lower as f32, cfg.upper as f32)));
+                pop.extend(
+                    s.iter()
+                        .map(|v| v.clamp(cfg.lower as f32, cfg.upper as f32)),
+                );
             }
         }
         while pop.len() < cfg.population * d {
@@ -79,12 +82,16 @@ pub fn cem_optimize(
         let mut order: Vec<usize> = (0..costs.len()).collect();
         order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
         if costs[order[0]] < best.0 {
-            best = (costs[order[0]], pop[order[0] * d..(order[0] + 1) * d].to_vec());
+            best = (
+                costs[order[0]],
+                pop[order[0] * d..(order[0] + 1) * d].to_vec(),
+            );
         }
         history.push(best.0);
         let elites = &order[..n_elite.min(order.len())];
         for j in 0..d {
-            let m = elites.iter().map(|&e| pop[e * d + j] as f64).sum::<f64>() / elites.len() as f64;
+            let m =
+                elites.iter().map(|&e| pop[e * d + j] as f64).sum::<f64>() / elites.len() as f64;
             let v = elites
                 .iter()
                 .map(|&e| (pop[e * d + j] as f64 - m).powi(2))
@@ -125,7 +132,12 @@ mod tests {
             &[],
             |pop| {
                 pop.chunks_exact(4)
-                    .map(|c| c.iter().zip(target).map(|(x, t)| ((x - t) as f64).powi(2)).sum())
+                    .map(|c| {
+                        c.iter()
+                            .zip(target)
+                            .map(|(x, t)| ((x - t) as f64).powi(2))
+                            .sum()
+                    })
                     .collect()
             },
             &mut rng,

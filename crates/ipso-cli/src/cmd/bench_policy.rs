@@ -146,9 +146,15 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         std::hint::black_box(policy.sample(&obs, 1, &mut rng).expect("sized input"));
     });
-    eprintln!("DDIM-{} sampling B=1: {ddim:.2} ms", policy.meta.schedule.ddim_steps);
+    eprintln!(
+        "DDIM-{} sampling B=1: {ddim:.2} ms",
+        policy.meta.schedule.ddim_steps
+    );
     let train = train_step_ms(&cfg, a.train_batch, a.repeats.min(5));
-    eprintln!("training step B={}: {train:.1} ms (burn autodiff + AdamW)", a.train_batch);
+    eprintln!(
+        "training step B={}: {train:.1} ms (burn autodiff + AdamW)",
+        a.train_batch
+    );
     let report = json!({
         "config": cfg,
         "parameters": params,

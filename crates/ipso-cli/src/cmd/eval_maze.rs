@@ -76,7 +76,10 @@ pub fn render_trial(
 /// Run the evaluation.
 pub fn run(a: EvalMazeArgs) -> Result<()> {
     if a.obstacles != "none" {
-        bail!("--obstacles `{}` is not available yet (use `none`)", a.obstacles);
+        bail!(
+            "--obstacles `{}` is not available yet (use `none`)",
+            a.obstacles
+        );
     }
     let layout = MazeLayout::named_or_file(&a.layout)?;
     let policy = load_policy(&a.policy)?;
@@ -90,7 +93,10 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
     }
     let mut ctrl = controller(&a.method, &policy)?;
     let out = a.out.clone().unwrap_or_else(|| {
-        PathBuf::from(format!("runs/eval/maze-{}-{}-s{}", a.layout, a.method, a.seed))
+        PathBuf::from(format!(
+            "runs/eval/maze-{}-{}-s{}",
+            a.layout, a.method, a.seed
+        ))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let results_path = out.join("results.jsonl");
@@ -103,7 +109,11 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
         append_jsonl(&results_path, r)?;
     }
     if !done.is_empty() {
-        eprintln!("resuming: {} of {} trials already done", done.len(), a.trials);
+        eprintln!(
+            "resuming: {} of {} trials already done",
+            done.len(),
+            a.trials
+        );
     }
     let mut env = MazeEnv::new(layout.clone(), MazeParams::default())?;
     let opts = MazeRunOptions {
@@ -132,15 +142,27 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
         );
         if let Some(dir) = &a.render {
             std::fs::create_dir_all(dir)?;
-            render_trial(&layout, &record, &trace, &dir.join(format!("trial_{:03}.png", trial.index)))?;
+            render_trial(
+                &layout,
+                &record,
+                &trace,
+                &dir.join(format!("trial_{:03}.png", trial.index)),
+            )?;
         }
         append_jsonl(&results_path, &record)?;
-        append_jsonl(&timing_path, &json!({"trial": trial.index, "wall_s": trace.wall_s}))?;
+        append_jsonl(
+            &timing_path,
+            &json!({"trial": trial.index, "wall_s": trace.wall_s}),
+        )?;
         done.push(record);
     }
     done.sort_by_key(|r| r.trial);
     let successes = done.iter().filter(|r| r.success).count();
-    let count = |why: &str| done.iter().filter(|r| r.reason.as_deref() == Some(why)).count();
+    let count = |why: &str| {
+        done.iter()
+            .filter(|r| r.reason.as_deref() == Some(why))
+            .count()
+    };
     let summary = json!({
         "method": a.method,
         "layout": a.layout,
@@ -151,8 +173,15 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
         "mean_steps": done.iter().map(|r| r.steps as f64).sum::<f64>() / done.len().max(1) as f64,
         "policy": a.policy.display().to_string(),
     });
-    std::fs::write(out.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
-    eprintln!("{successes}/{} successes; results in {}", done.len(), out.display());
+    eprintln!(
+        "{successes}/{} successes; results in {}",
+        done.len(),
+        out.display()
+    );
     Ok(())
 }

@@ -222,7 +222,8 @@ impl<'a> MazeFigure<'a> {
         Ok(cv.into_image())
     }
 
-    /// Render and write a PNG (always PNG, whatever the file's extension).
+    /// Render and write a PNG (always PNG, whatever the file's extension); missing parent
+    /// directories are created.
     pub fn save_png(&self, path: impl AsRef<Path>) -> Result<(), RenderError> {
         let path = path.as_ref();
         let img = self.render()?;
@@ -230,6 +231,9 @@ impl<'a> MazeFigure<'a> {
             path: path.display().to_string(),
             reason: e.to_string(),
         };
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
+        }
         let file = std::fs::File::create(path).map_err(|e| err(&e))?;
         let enc = image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file));
         img.write_with_encoder(enc).map_err(|e| err(&e))

@@ -88,7 +88,7 @@ pub fn run_maze_trial(
     }
     let mut rng = trial_rng(opts.seed ^ 0xa11ce, trial.index);
     let mut history: Vec<[f32; 4]> = vec![obs0.to_f32(); opts.obs_steps];
-    let (mut replans, mut planner_calls) = (0, 0);
+    let (mut replans, mut planner_calls) = (0usize, 0usize);
     let mut trace = TrialTrace::default();
     let mut outcome: Option<Option<Violation>> = None;
     while outcome.is_none() && env.steps() < env.max_steps() {
@@ -99,7 +99,7 @@ pub fn run_maze_trial(
             plan_state: &pos,
             rng: &mut rng,
         })?;
-        if opts.keep_samples_every > 0 && replans % opts.keep_samples_every == 0 {
+        if opts.keep_samples_every > 0 && replans.is_multiple_of(opts.keep_samples_every) {
             for s in &decision.samples {
                 trace
                     .samples

@@ -87,10 +87,8 @@ pub fn run_training(trainer: &mut Trainer<'_>, opts: &RunOptions) -> Result<Trai
     let bar = if opts.progress {
         let b = ProgressBar::new(cfg.steps as u64);
         b.set_style(
-            ProgressStyle::with_template(
-                "{bar:30} {pos}/{len} {msg} {per_sec} ETA {eta}",
-            )
-            .expect("valid template"),
+            ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} {per_sec} ETA {eta}")
+                .expect("valid template"),
         );
         b.set_position(start_step as u64);
         b
@@ -109,7 +107,7 @@ pub fn run_training(trainer: &mut Trainer<'_>, opts: &RunOptions) -> Result<Trai
         }
         let done = trainer.step();
         let mut line_val = None;
-        if cfg.val_every > 0 && done % cfg.val_every == 0 {
+        if cfg.val_every > 0 && done.is_multiple_of(cfg.val_every) {
             line_val = trainer.val_loss();
             val_loss = line_val.or(val_loss);
         }
@@ -136,7 +134,7 @@ pub fn run_training(trainer: &mut Trainer<'_>, opts: &RunOptions) -> Result<Trai
                 (done - start_step) as f64 / started.elapsed().as_secs_f64()
             );
         }
-        if cfg.checkpoint_every > 0 && done % cfg.checkpoint_every == 0 && done < end {
+        if cfg.checkpoint_every > 0 && done.is_multiple_of(cfg.checkpoint_every) && done < end {
             trainer.save_checkpoint(&ckpt)?;
         }
     }

@@ -77,7 +77,7 @@ impl<'a> Trainer<'a> {
             None
         } else {
             let ds = WindowDataset::new(episodes, &val_ids, spec)?;
-            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0f_7a1);
+            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0005_eed0_f7a1);
             let n = ds.len().min(cfg.val_windows.max(1));
             let picks = (0..n).map(|_| rng.random_range(0..ds.len())).collect();
             Some((ds, picks))
@@ -158,7 +158,10 @@ impl<'a> Trainer<'a> {
     }
 
     fn loss(&self, model: &ConditionalUnet1d, b: &Batch) -> Result<Tensor<1>> {
-        for (what, v) in [("training batch (actions)", &b.noisy), ("training batch (observations)", &b.cond)] {
+        for (what, v) in [
+            ("training batch (actions)", &b.noisy),
+            ("training batch (observations)", &b.cond),
+        ] {
             check_finite(what, v)?;
         }
         let n = b.timesteps.len();
@@ -221,7 +224,10 @@ impl<'a> Trainer<'a> {
     /// The policy with the EMA weights, on the inference device.
     pub fn ema_policy(&self) -> Result<DiffusionPolicy> {
         let device = Device::flex();
-        let unet = set_params(ConditionalUnet1d::new(&self.meta.unet, &device), &self.state.ema);
+        let unet = set_params(
+            ConditionalUnet1d::new(&self.meta.unet, &device),
+            &self.state.ema,
+        );
         let mut meta = self.meta.clone();
         meta.train_step = self.state.step;
         DiffusionPolicy::new(meta, unet, device)
@@ -259,8 +265,11 @@ impl<'a> Trainer<'a> {
             config: self.cfg.clone(),
         };
         let path = tmp.join(TRAINER_FILE);
-        std::fs::write(&path, serde_json::to_string_pretty(&record).expect("serialises"))
-            .map_err(io_err(&path))?;
+        std::fs::write(
+            &path,
+            serde_json::to_string_pretty(&record).expect("serialises"),
+        )
+        .map_err(io_err(&path))?;
         if dir.exists() {
             std::fs::remove_dir_all(dir).map_err(io_err(dir))?;
         }
@@ -272,10 +281,11 @@ impl<'a> Trainer<'a> {
     pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
         let path = dir.join(TRAINER_FILE);
         let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
-        let record: TrainerRecord = serde_json::from_str(&text).map_err(|e| PolicyError::Parse {
-            path: path.clone(),
-            msg: e.to_string(),
-        })?;
+        let record: TrainerRecord =
+            serde_json::from_str(&text).map_err(|e| PolicyError::Parse {
+                path: path.clone(),
+                msg: e.to_string(),
+            })?;
         if record.config != self.cfg {
             return Err(PolicyError::Config(format!(
                 "{}: the checkpoint was written with another training config; resume needs the same one",

@@ -72,7 +72,10 @@ impl ResBlock {
     pub fn forward(&self, x: Tensor<3>, mish_cond: Tensor<2>) -> Tensor<3> {
         let h = self.conv1.forward(x.clone());
         let film = self.cond.forward(mish_cond);
-        let scale = film.clone().narrow(1, 0, self.out_channels).unsqueeze_dim::<3>(2);
+        let scale = film
+            .clone()
+            .narrow(1, 0, self.out_channels)
+            .unsqueeze_dim::<3>(2);
         let bias = film
             .narrow(1, self.out_channels, self.out_channels)
             .unsqueeze_dim::<3>(2);
