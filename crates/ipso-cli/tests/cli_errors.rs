@@ -1,0 +1,90 @@
+//! The `ipso` binary answers bad input with a clear message and a non-zero exit, never a panic.
+
+use std::process::Command;
+
+fn ipso(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_ipso"))
+        .args(args)
+        .output()
+        .expect("the binary runs");
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!stderr.contains("panicked"), "panic: {stderr}");
+    (out.status.code().unwrap_or(-1), stderr)
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("ipso-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn missing_and_malformed_configs() {
+    let (code, err) = ipso(&["train", "--config", "/nonexistent/config.toml"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("cannot read config"), "{err}");
+
+    let dir = scratch("cfg");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "out = 3\n[data]\nkind = \"maze\"\n").unwrap();
+    let (code, err) = ipso(&["train", "--config", bad.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("invalid config"), "{err}");
+
+    let missing_data = dir.join("nodata.toml");
+    std::fs::write(
+        &missing_data,
+        "out = \"x\"\n[data]\nkind = \"maze\"\npath = \"/nonexistent.zarr\"\n[train]\n",
+    )
+    .unwrap();
+    let (code, err) = ipso(&["train", "--config", missing_data.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("nonexistent.zarr"), "{err}");
+}
+
+#[test]
+fn missing_or_broken_policy_directory() {
+    let (code, err) = ipso(&[
+        "eval",
+        "maze",
+        "--policy",
+        "/nonexistent/policy",
+        "--trials",
+        "1",
+    ]);
+    assert_eq!(code, 1);
+    assert!(err.contains("cannot load the policy"), "{err}");
+
+    let dir = scratch("policy");
+    std::fs::write(dir.join("policy.json"), "{ not json").unwrap();
+    let (code, err) = ipso(&["demo", "--policy", dir.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("policy.json"), "{err}");
+}
+
+#[test]
+fn bad_layout_and_bench_config() {
+    let dir = scratch("layout");
+    let layout = dir.join("maze.txt");
+    std::fs::write(&layout, "####\n#OX#\n####\n").unwrap();
+    let out = dir.join("d.zarr");
+    let (code, err) = ipso(&[
+        "collect",
+        "maze",
+        "--layout",
+        layout.to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(err.to_lowercase().contains("x"), "{err}");
+
+    let cfg = dir.join("unet.toml");
+    std::fs::write(&cfg, "action_dim = 2\nhorizon = 15\ncond_dim = 4\ndown_dims = [8, 16]\nkernel_size = 5\nn_groups = 4\nstep_embed_dim = 8\n").unwrap();
+    let (code, err) = ipso(&["bench", "policy", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("horizon"), "{err}");
+}
