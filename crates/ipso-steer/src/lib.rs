@@ -5,6 +5,9 @@
 pub mod alignment;
 pub mod cem;
 pub mod controller;
+pub mod ipso;
+pub mod maze;
+pub mod phr;
 
 pub use alignment::{AlignmentConfig, alignment_cost};
 pub use cem::{CemConfig, CemResult, cem_optimize};

@@ -3,11 +3,17 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams};
-use ipso_eval::maze::{MazeRunOptions, TrialRecord, TrialTrace, make_trials, run_maze_trial};
+use ipso_dynamics::maze::MazeDynamics;
+use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams, ObstacleSet};
+use ipso_eval::maze::{
+    MazeRunOptions, TrialRecord, TrialTrace, make_trials, obstacle_on_policy_path, run_maze_trial,
+};
 use ipso_eval::results::{append_jsonl, read_jsonl};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Controller, PolicyController};
+use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
+use ipso_steer::maze::MazeObstacleCost;
+use ipso_steer::phr::PhrController;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -18,7 +24,7 @@ pub struct EvalMazeArgs {
     /// Policy directory (policy.json + model.safetensors).
     #[arg(long, default_value = "models/maze")]
     pub policy: PathBuf,
-    /// Method: `policy`.
+    /// Method: `policy`, `planner`, `ipso` or `phr`.
     #[arg(long, default_value = "policy")]
     pub method: String,
     /// Number of trials.
@@ -30,7 +36,8 @@ pub struct EvalMazeArgs {
     /// Layout name (large, medium, umaze) or a layout file.
     #[arg(long, default_value = "large")]
     pub layout: String,
-    /// Run-time obstacles: `none`.
+    /// Run-time obstacles: `none`, or `policy-path` (one free cell on the policy's predicted
+    /// path within its horizon, never start or goal; the same for every method).
     #[arg(long, default_value = "none")]
     pub obstacles: String,
     /// Write one PNG per trial into this directory.
@@ -48,11 +55,44 @@ pub fn load_policy(dir: &Path) -> Result<Arc<DiffusionPolicy>> {
     Ok(Arc::new(p))
 }
 
-/// Build the controller of a method.
-fn controller(method: &str, policy: &Arc<DiffusionPolicy>) -> Result<Box<dyn Controller>> {
+/// Methods `ipso eval maze` knows.
+pub const METHODS: [&str; 4] = ["policy", "planner", "ipso", "phr"];
+
+/// Build the controller of a method; planners know only the obstacles.
+pub fn controller(
+    method: &str,
+    policy: &Arc<DiffusionPolicy>,
+    obstacles: &[(usize, usize)],
+) -> Result<Box<dyn Controller>> {
+    let cost = MazeObstacleCost {
+        dynamics: MazeDynamics {
+            max_step: MazeParams::default().max_step,
+        },
+        obstacles: ObstacleSet::from_cells(obstacles.iter().copied()),
+        agent_radius: MazeParams::default().agent_radius,
+        margin: 0.3,
+    };
+    let ipso = |objective| {
+        Box::new(IpsoController::new(
+            policy.clone(),
+            cost.clone(),
+            IpsoConfig::default(),
+            objective,
+        )) as Box<dyn Controller>
+    };
     match method {
         "policy" => Ok(Box::new(PolicyController::new(policy.clone()))),
-        other => bail!("unknown method `{other}` (available: policy)"),
+        "planner" => Ok(ipso(Objective::PlannerOnly)),
+        "ipso" => Ok(ipso(Objective::Ipso)),
+        "phr" => Ok(Box::new(PhrController::new(
+            policy.clone(),
+            cost.clone(),
+            10,
+        ))),
+        other => bail!(
+            "unknown method `{other}` (available: {})",
+            METHODS.join(", ")
+        ),
     }
 }
 
@@ -91,7 +131,7 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
             policy.action_dim()
         );
     }
-    let mut ctrl = controller(&a.method, &policy)?;
+    controller(&a.method, &policy, &[])?;
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "runs/eval/maze-{}-{}-s{}",
@@ -126,6 +166,15 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
             continue;
         }
         env.clear_obstacles();
+        let obstacle = match a.obstacles.as_str() {
+            "policy-path" => obstacle_on_policy_path(&layout, &trial, &policy, a.seed)?,
+            _ => None,
+        };
+        if let Some(c) = obstacle {
+            env.add_obstacle(c)?;
+        }
+        let cells: Vec<(usize, usize)> = obstacle.into_iter().collect();
+        let mut ctrl = controller(&a.method, &policy, &cells)?;
         let (record, trace) = run_maze_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
         eprintln!(
             "trial {:3}: {:?} -> {:?} {} in {} steps ({:.1} s)",
@@ -165,6 +214,7 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
     };
     let summary = json!({
         "method": a.method,
+        "obstacles": a.obstacles,
         "layout": a.layout,
         "seed": a.seed,
         "trials": done.len(),

@@ -293,9 +293,12 @@ mod tests {
             MazeFigure::new(&l).pixels_per_cell(0).render(),
             Err(RenderError::Scale(0))
         ));
-        let e = MazeFigure::new(&l)
-            .save_png("/nonexistent-dir/x.png")
-            .unwrap_err();
-        assert!(e.to_string().contains("/nonexistent-dir/x.png"));
+        // Missing directories are created, but a path under a plain file cannot be written.
+        let file = std::env::temp_dir().join(format!("ipso-render-{}", std::process::id()));
+        std::fs::write(&file, b"not a directory").unwrap();
+        let bad = file.join("x.png");
+        let e = MazeFigure::new(&l).save_png(&bad).unwrap_err();
+        assert!(e.to_string().contains(&*bad.to_string_lossy()), "{e}");
+        std::fs::remove_file(&file).unwrap();
     }
 }

@@ -1,0 +1,198 @@
+//! IPSO and the planner-only baseline on the maze: sample the policy, predict it with the
+//! dynamics model, and when the prediction violates the obstacle (Σ G > g) run CEM on
+//! w_π · C_π + w_G · G (+ a smooth margin term) from radial proposals. The planner baseline
+//! always runs CEM, on G alone.
+
+use crate::alignment::{AlignmentConfig, alignment_cost};
+use crate::cem::{CemConfig, cem_optimize};
+use crate::controller::{Context, Controller, Decision, executed_slice};
+use crate::maze::{MazeObstacleCost, radial_proposals};
+use ipso_policy::DiffusionPolicy;
+use ipso_policy::error::PolicyError;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Settings of IPSO (and of the planner baseline, which ignores the alignment part).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct IpsoConfig {
+    /// Switch threshold g on Σ G of the policy's sample (0: any predicted violation).
+    pub threshold: f64,
+    /// Weight of C_π.
+    pub w_align: f64,
+    /// Weight of G (predicted obstacle steps).
+    pub w_env: f64,
+    /// Weight of the smooth obstacle-margin penalty.
+    pub w_margin: f64,
+    /// The alignment cost.
+    pub alignment: AlignmentConfig,
+    /// CEM.
+    pub cem: CemConfig,
+    /// Radial proposals.
+    pub proposals: usize,
+    /// Speeds of the radial proposals (raw units per step).
+    pub speeds: Vec<f64>,
+    /// Noise rounds applied to the proposals.
+    pub noise_rounds: usize,
+    /// Per-step noise of a round (raw units).
+    pub noise_std: f64,
+    /// Policy samples added to the proposals.
+    pub policy_samples: usize,
+}
+
+impl Default for IpsoConfig {
+    fn default() -> Self {
+        Self {
+            threshold: 0.0,
+            w_align: 1.0,
+            w_env: 10.0,
+            w_margin: 1.0,
+            alignment: AlignmentConfig::default(),
+            cem: CemConfig::default(),
+            proposals: 64,
+            speeds: vec![0.1, 0.15],
+            noise_rounds: 3,
+            noise_std: 0.03,
+            policy_samples: 8,
+        }
+    }
+}
+
+/// Which objective CEM minimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Objective {
+    /// C_π + G: IPSO.
+    Ipso,
+    /// G only: the planner baseline.
+    PlannerOnly,
+}
+
+/// IPSO (or the planner baseline) on the maze.
+pub struct IpsoController {
+    policy: Arc<DiffusionPolicy>,
+    cost: MazeObstacleCost,
+    cfg: IpsoConfig,
+    objective: Objective,
+}
+
+impl IpsoController {
+    /// Build a controller for `objective`.
+    pub fn new(
+        policy: Arc<DiffusionPolicy>,
+        cost: MazeObstacleCost,
+        cfg: IpsoConfig,
+        objective: Objective,
+    ) -> Self {
+        Self {
+            policy,
+            cost,
+            cfg,
+            objective,
+        }
+    }
+
+    fn plan(&self, ctx: &mut Context<'_>, policy_seqs: &[f32]) -> Result<Vec<f32>, PolicyError> {
+        let p = &self.policy;
+        let (h, a) = (p.horizon(), p.action_dim());
+        let from = p.meta.obs_steps - 1;
+        let cond = p.normalize_obs(ctx.obs_history)?;
+        let mut seeds: Vec<Vec<f32>> = radial_proposals(
+            self.cfg.proposals,
+            h,
+            &self.cfg.speeds,
+            self.cfg.noise_rounds,
+            self.cfg.noise_std,
+            ctx.rng,
+        );
+        if self.objective == Objective::Ipso {
+            seeds.extend(policy_seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
+        }
+        for s in seeds.iter_mut() {
+            p.normalize_actions(s);
+        }
+        let cfg = &self.cfg;
+        let objective = self.objective;
+        let mut rng = ChaCha8Rng::from_rng(&mut *ctx.rng);
+        let mut score = |pop: &[f32]| -> Vec<f64> {
+            let mut raw = pop.to_vec();
+            p.unnormalize_actions(&mut raw);
+            let env = self.cost.evaluate(ctx.plan_state, &raw, h, from);
+            let align = match objective {
+                Objective::Ipso => alignment_cost(p, &cond, pop, &cfg.alignment, &mut rng),
+                Objective::PlannerOnly => vec![0.0; env.len()],
+            };
+            env.iter()
+                .zip(align)
+                .map(|(e, c)| cfg.w_align * c + cfg.w_env * e.violations + cfg.w_margin * e.margin)
+                .collect()
+        };
+        // The best proposals start CEM: their mean and spread, and themselves in the first
+        // population (keeps CEM from settling between modes).
+        let flat: Vec<f32> = seeds.iter().flatten().copied().collect();
+        let costs = score(&flat);
+        let mut order: Vec<usize> = (0..seeds.len()).collect();
+        order.sort_by(|&x, &y| costs[x].total_cmp(&costs[y]));
+        let elites: Vec<Vec<f32>> = order
+            .iter()
+            .take(cfg.cem.elites.max(1))
+            .map(|&i| seeds[i].clone())
+            .collect();
+        let d = h * a;
+        let mut mean = vec![0.0f64; d];
+        let mut std = vec![0.0f64; d];
+        for j in 0..d {
+            mean[j] = elites.iter().map(|e| e[j] as f64).sum::<f64>() / elites.len() as f64;
+            let var = elites
+                .iter()
+                .map(|e| (e[j] as f64 - mean[j]).powi(2))
+                .sum::<f64>()
+                / elites.len() as f64;
+            std[j] = var.sqrt().max(cfg.cem.min_std);
+        }
+        let result = cem_optimize(&cfg.cem, mean, std, &elites, &mut score, ctx.rng);
+        let mut best = result.best;
+        p.unnormalize_actions(&mut best);
+        Ok(best)
+    }
+}
+
+impl Controller for IpsoController {
+    fn name(&self) -> &str {
+        match self.objective {
+            Objective::Ipso => "ipso",
+            Objective::PlannerOnly => "planner",
+        }
+    }
+
+    fn decide(&mut self, mut ctx: Context<'_>) -> Result<Decision, PolicyError> {
+        let p = self.policy.clone();
+        let from = p.meta.obs_steps - 1;
+        if self.objective == Objective::PlannerOnly {
+            let best = self.plan(&mut ctx, &[])?;
+            return Ok(Decision {
+                actions: executed_slice(&p, &best).to_vec(),
+                samples: vec![best],
+                planned: true,
+            });
+        }
+        let n = self.cfg.policy_samples.max(1);
+        let seqs = p.sample(ctx.obs_history, n, ctx.rng)?;
+        let first = &seqs[..p.horizon() * p.action_dim()];
+        let g = self.cost.evaluate(ctx.plan_state, first, p.horizon(), from)[0].violations;
+        if g <= self.cfg.threshold {
+            return Ok(Decision {
+                actions: executed_slice(&p, first).to_vec(),
+                samples: vec![first.to_vec()],
+                planned: false,
+            });
+        }
+        let best = self.plan(&mut ctx, &seqs)?;
+        Ok(Decision {
+            actions: executed_slice(&p, &best).to_vec(),
+            samples: vec![first.to_vec(), best],
+            planned: true,
+        })
+    }
+}

@@ -1,0 +1,160 @@
+//! The maze's environment cost G and radial proposals.
+//!
+//! G counts the predicted steps whose segment touches an obstacle cell (the indicator summed
+//! over the sequence); an optional smooth margin term Σ relu(margin − sdf) gives CEM a slope to
+//! follow. Predictions start at the agent's position with the first executed step (index
+//! To − 1 of the sequence).
+
+use ipso_dynamics::DynamicsModel;
+use ipso_dynamics::maze::MazeDynamics;
+use ipso_envs::maze::ObstacleSet;
+use rand::Rng;
+use rand_distr::StandardNormal;
+
+/// The environment cost of the maze with run-time obstacles.
+#[derive(Debug, Clone)]
+pub struct MazeObstacleCost {
+    /// The analytic dynamics.
+    pub dynamics: MazeDynamics,
+    /// Obstacles known to the planner.
+    pub obstacles: ObstacleSet,
+    /// Agent radius used for contact (cells).
+    pub agent_radius: f64,
+    /// Margin of the smooth penalty (cells).
+    pub margin: f64,
+}
+
+/// G and the smooth margin penalty of one sequence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvCost {
+    /// Number of predicted steps touching an obstacle.
+    pub violations: f64,
+    /// Σ relu(margin − sdf) over the predicted positions.
+    pub margin: f64,
+}
+
+impl MazeObstacleCost {
+    /// Costs of raw displacement sequences (N, H, 2), predicted from `pos` starting at step
+    /// `from` of each sequence.
+    pub fn evaluate(&self, pos: &[f64], raw: &[f32], horizon: usize, from: usize) -> Vec<EnvCost> {
+        let mut states = Vec::new();
+        let tail: Vec<f32> = raw
+            .chunks_exact(horizon * 2)
+            .flat_map(|s| s[from * 2..].iter().copied())
+            .collect();
+        let h = horizon - from;
+        self.dynamics.predict(pos, &tail, h, &mut states);
+        states
+            .chunks_exact(h * 2)
+            .map(|traj| {
+                let mut prev = [pos[0], pos[1]];
+                let mut c = EnvCost {
+                    violations: 0.0,
+                    margin: 0.0,
+                };
+                for p in traj.chunks_exact(2) {
+                    let p = [p[0], p[1]];
+                    if self
+                        .obstacles
+                        .first_contact(prev, p, self.agent_radius)
+                        .is_some()
+                    {
+                        c.violations += 1.0;
+                    }
+                    let d = self.obstacles.signed_distance(p);
+                    if d.is_finite() {
+                        c.margin += (self.margin - d).max(0.0);
+                    }
+                    prev = p;
+                }
+                c
+            })
+            .collect()
+    }
+}
+
+/// Radial proposals in raw units: `m` constant-displacement sequences of `horizon` steps in
+/// directions spread over the circle, at the given speeds (cycled), then `rounds` of Gaussian
+/// perturbation (std `noise` per step) each followed by a 3-tap moving average in time.
+pub fn radial_proposals(
+    m: usize,
+    horizon: usize,
+    speeds: &[f64],
+    rounds: usize,
+    noise: f64,
+    rng: &mut impl Rng,
+) -> Vec<Vec<f32>> {
+    let offset: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+    (0..m)
+        .map(|i| {
+            let angle = offset + std::f64::consts::TAU * i as f64 / m as f64;
+            let v = speeds[i % speeds.len().max(1)];
+            let mut seq: Vec<f64> = (0..horizon)
+                .flat_map(|_| [v * angle.sin(), v * angle.cos()])
+                .collect();
+            for _ in 0..rounds {
+                for x in seq.iter_mut() {
+                    *x += noise * rng.sample::<f64, _>(StandardNormal);
+                }
+                let prev = seq.clone();
+                for t in 0..horizon {
+                    for d in 0..2 {
+                        let at = |k: usize| prev[k * 2 + d];
+                        let lo = t.saturating_sub(1);
+                        let hi = (t + 1).min(horizon - 1);
+                        seq[t * 2 + d] = (at(lo) + at(t) + at(hi)) / 3.0;
+                    }
+                }
+            }
+            seq.into_iter().map(|x| x as f32).collect()
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn cost() -> MazeObstacleCost {
+        MazeObstacleCost {
+            dynamics: MazeDynamics { max_step: 0.2 },
+            obstacles: ObstacleSet::from_cells([(1, 3)]),
+            agent_radius: 0.0,
+            margin: 0.3,
+        }
+    }
+
+    #[test]
+    fn counts_steps_through_the_obstacle_and_skips_the_past() {
+        // From (1, 1) moving +0.2 columns per step for 10 steps: x = 1.2 … 3.0. The obstacle
+        // square spans columns 2.5..3.5, so the steps 2.4→2.6, 2.6→2.8 and 2.8→3.0 touch it.
+        let mut seq = vec![0.0f32; 2];
+        for _ in 0..10 {
+            seq.extend([0.0, 0.2]);
+        }
+        let c = cost().evaluate(&[1.0, 1.0], &seq, 11, 1);
+        assert_eq!(c[0].violations, 3.0);
+        assert!(c[0].margin > 0.0);
+        // Moving away never touches it.
+        let away: Vec<f32> = (0..11).flat_map(|_| [0.0, -0.2]).collect();
+        let c = cost().evaluate(&[1.0, 2.0], &away, 11, 1);
+        assert_eq!(c[0].violations, 0.0);
+        assert_eq!(c[0].margin, 0.0);
+    }
+
+    #[test]
+    fn radial_proposals_spread_over_directions() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let p = radial_proposals(8, 16, &[0.15], 0, 0.0, &mut rng);
+        assert_eq!(p.len(), 8);
+        let mut angles: Vec<f64> = p.iter().map(|s| (s[0] as f64).atan2(s[1] as f64)).collect();
+        angles.sort_by(f64::total_cmp);
+        for w in angles.windows(2) {
+            assert!((w[1] - w[0] - std::f64::consts::TAU / 8.0).abs() < 1e-4);
+        }
+        let speed = (p[0][0].powi(2) + p[0][1].powi(2)).sqrt();
+        assert!((speed - 0.15).abs() < 1e-6);
+    }
+}
