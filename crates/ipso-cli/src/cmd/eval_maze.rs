@@ -115,9 +115,9 @@ pub fn render_trial(
 
 /// Run the evaluation.
 pub fn run(a: EvalMazeArgs) -> Result<()> {
-    if a.obstacles != "none" {
+    if !matches!(a.obstacles.as_str(), "none" | "policy-path") {
         bail!(
-            "--obstacles `{}` is not available yet (use `none`)",
+            "--obstacles `{}` is not known (use `none` or `policy-path`)",
             a.obstacles
         );
     }
