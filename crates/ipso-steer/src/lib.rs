@@ -5,6 +5,7 @@
 pub mod alignment;
 pub mod cem;
 pub mod controller;
+pub mod guided;
 pub mod ipso;
 pub mod maze;
 pub mod phr;

@@ -11,6 +11,7 @@ use ipso_eval::maze::{
 use ipso_eval::results::{append_jsonl, read_jsonl};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Controller, PolicyController};
+use ipso_steer::guided::{GuidedConfig, GuidedController};
 use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
 use ipso_steer::maze::MazeObstacleCost;
 use ipso_steer::phr::PhrController;
@@ -24,7 +25,7 @@ pub struct EvalMazeArgs {
     /// Policy directory (policy.json + model.safetensors).
     #[arg(long, default_value = "models/maze")]
     pub policy: PathBuf,
-    /// Method: `policy`, `planner`, `ipso` or `phr`.
+    /// Method: `policy`, `planner`, `ipso`, `phr` or `guided`.
     #[arg(long, default_value = "policy")]
     pub method: String,
     /// Number of trials.
@@ -56,7 +57,7 @@ pub fn load_policy(dir: &Path) -> Result<Arc<DiffusionPolicy>> {
 }
 
 /// Methods `ipso eval maze` knows.
-pub const METHODS: [&str; 4] = ["policy", "planner", "ipso", "phr"];
+pub const METHODS: [&str; 5] = ["policy", "planner", "ipso", "phr", "guided"];
 
 /// Build the controller of a method; planners know only the obstacles.
 pub fn controller(

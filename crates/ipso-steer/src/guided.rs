@@ -1,0 +1,158 @@
+//! Classifier guidance (after Motion Planning Diffusion): during the last denoising steps, and
+//! a few extra noise-free steps at the end, push the sample down the gradient of the obstacle
+//! cost Σ_t relu(margin − sdf(x_t)) on the predicted positions. The gradient is analytic (sdf
+//! gradient chained through the maze's cumulative sum), clipped per waypoint to norm ≤ 1 in
+//! world units, and mapped into the policy's normalised space.
+
+use crate::controller::{Context, Controller, Decision, executed_slice};
+use ipso_envs::maze::ObstacleSet;
+use ipso_policy::DiffusionPolicy;
+use ipso_policy::error::PolicyError;
+use ipso_policy::schedule::randn;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// Guidance settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct GuidedConfig {
+    /// Fraction of the denoising steps, at the end, that are guided.
+    pub guided_fraction: f64,
+    /// Gradient steps per guided denoising step.
+    pub grad_steps: usize,
+    /// Extra noise-free guidance rounds at t = 0.
+    pub final_rounds: usize,
+    /// Step size in normalised action units.
+    pub step_size: f64,
+    /// Margin of the collision cost (cells).
+    pub margin: f64,
+}
+
+impl Default for GuidedConfig {
+    fn default() -> Self {
+        Self {
+            guided_fraction: 0.25,
+            grad_steps: 5,
+            final_rounds: 2,
+            step_size: 0.05,
+            margin: 0.3,
+        }
+    }
+}
+
+/// Gradient of Σ_t relu(margin − sdf(p_t)) with respect to the raw displacements of `seq`
+/// (H, 2) from step `from`, positions p_t = pos + Σ_{k ≤ t} a_k; per-waypoint clipped to norm 1.
+pub fn collision_grad(
+    obstacles: &ObstacleSet,
+    pos: [f64; 2],
+    seq: &[f32],
+    from: usize,
+    margin: f64,
+) -> Vec<f64> {
+    let h = seq.len() / 2;
+    let mut p = pos;
+    let mut dp = vec![[0.0f64; 2]; h];
+    for t in from..h {
+        p = [p[0] + seq[2 * t] as f64, p[1] + seq[2 * t + 1] as f64];
+        let (d, g) = obstacles.signed_distance_grad(p);
+        if d.is_finite() && d < margin {
+            dp[t] = [-g[0], -g[1]];
+        }
+    }
+    // d cost / d a_k = Σ_{t ≥ k} d cost / d p_t (reverse cumulative sum).
+    let mut out = vec![0.0f64; 2 * h];
+    let mut acc = [0.0f64; 2];
+    for k in (from..h).rev() {
+        acc = [acc[0] + dp[k][0], acc[1] + dp[k][1]];
+        let n = acc[0].hypot(acc[1]);
+        let s = if n > 1.0 { 1.0 / n } else { 1.0 };
+        out[2 * k] = acc[0] * s;
+        out[2 * k + 1] = acc[1] * s;
+    }
+    out
+}
+
+/// The guided-sampling baseline on the maze.
+pub struct GuidedController {
+    policy: Arc<DiffusionPolicy>,
+    obstacles: ObstacleSet,
+    cfg: GuidedConfig,
+}
+
+impl GuidedController {
+    /// Guide `policy` away from `obstacles`.
+    pub fn new(policy: Arc<DiffusionPolicy>, obstacles: ObstacleSet, cfg: GuidedConfig) -> Self {
+        Self {
+            policy,
+            obstacles,
+            cfg,
+        }
+    }
+
+    fn guide(&self, x: &mut [f32], pos: [f64; 2], rounds: usize) {
+        let p = &self.policy;
+        let from = p.meta.obs_steps - 1;
+        for _ in 0..rounds {
+            let mut raw = x.to_vec();
+            p.unnormalize_actions(&mut raw);
+            let g = collision_grad(&self.obstacles, pos, &raw, from, self.cfg.margin);
+            for (j, v) in x.iter_mut().enumerate() {
+                // raw = (x - o) / s, so d/dx = (d/draw) / s.
+                let s = p.meta.action_normalizer.scale(j) as f64;
+                *v -= (self.cfg.step_size * g[j] / s) as f32;
+            }
+        }
+    }
+}
+
+impl Controller for GuidedController {
+    fn name(&self) -> &str {
+        "guided"
+    }
+
+    fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
+        let p = &self.policy;
+        let cond = p.normalize_obs(ctx.obs_history)?;
+        let pos = [ctx.plan_state[0], ctx.plan_state[1]];
+        let mut x = randn(ctx.rng, p.horizon() * p.action_dim());
+        let ts = p.schedule.ddim_timesteps(p.meta.schedule.ddim_steps);
+        let first_guided = ((1.0 - self.cfg.guided_fraction) * ts.len() as f64).floor() as usize;
+        for (i, &t) in ts.iter().enumerate() {
+            let eps = p.predict_noise(&x, &[t as f32], &cond);
+            x = p.schedule.ddim_step(&x, &eps, t, ts.get(i + 1).copied()).0;
+            if i >= first_guided {
+                self.guide(&mut x, pos, self.cfg.grad_steps);
+            }
+        }
+        self.guide(&mut x, pos, self.cfg.final_rounds * self.cfg.grad_steps);
+        p.unnormalize_actions(&mut x);
+        Ok(Decision {
+            actions: executed_slice(p, &x).to_vec(),
+            samples: vec![x],
+            planned: false,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gradient_points_the_path_away_from_the_obstacle() {
+        // Obstacle cell (1, 3) spans columns 2.5..3.5; a path from (1, 1) moving +0.2 columns
+        // ends at column 2.6, inside the margin: descending the gradient means moving less
+        // toward +columns (positive d/d a_col).
+        let obstacles = ObstacleSet::from_cells([(1, 3)]);
+        let seq: Vec<f32> = (0..8).flat_map(|_| [0.0, 0.2]).collect();
+        let g = collision_grad(&obstacles, [1.0, 1.0], &seq, 0, 0.3);
+        assert!(g[2 * 7 + 1] > 0.0, "{g:?}");
+        // Waypoints are clipped to norm 1.
+        assert!(g.chunks_exact(2).all(|w| w[0].hypot(w[1]) <= 1.0 + 1e-12));
+        // Steps before `from` get no gradient; a path far away gets none at all.
+        let g = collision_grad(&obstacles, [1.0, 1.0], &seq, 3, 0.3);
+        assert!(g[..6].iter().all(|&v| v == 0.0));
+        let far = collision_grad(&obstacles, [7.0, 1.0], &seq, 0, 0.3);
+        assert!(far.iter().all(|&v| v == 0.0));
+    }
+}

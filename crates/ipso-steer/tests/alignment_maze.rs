@@ -1,0 +1,63 @@
+//! C_π on the shipped maze policy: its own samples score clearly lower than random sequences
+//! and than reversed samples (same speeds, wrong direction and order).
+
+use ipso_policy::DiffusionPolicy;
+use ipso_steer::alignment::{AlignmentConfig, alignment_cost};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn policy() -> DiffusionPolicy {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/maze");
+    DiffusionPolicy::load(std::path::Path::new(dir)).expect("the shipped maze policy loads")
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+#[test]
+fn own_samples_are_more_plausible_than_random_or_reversed() {
+    let p = policy();
+    let (h, a) = (p.horizon(), p.action_dim());
+    // Agent in the top-left corridor of the large maze, goal at the far right.
+    let obs = [1.0f32, 1.0, 7.0, 10.0, 1.0, 1.0, 7.0, 10.0];
+    let cond = p.normalize_obs(&obs).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let own = p.sample_normalized(&cond, 32, &mut rng);
+    let random: Vec<f32> = (0..own.len())
+        .map(|_| rng.random_range(-1.0f32..1.0))
+        .collect();
+    let mut reversed = Vec::with_capacity(own.len());
+    for seq in own.chunks_exact(h * a) {
+        let mut raw = seq.to_vec();
+        p.unnormalize_actions(&mut raw);
+        let mut rev: Vec<f32> = raw
+            .chunks_exact(a)
+            .rev()
+            .flat_map(|s| s.iter().map(|v| -v))
+            .collect();
+        p.normalize_actions(&mut rev);
+        reversed.extend(rev);
+    }
+    for level in [0.01, 0.05, 0.1, 0.2] {
+        let cfg = AlignmentConfig {
+            noise_level: level,
+            draws: 4,
+            ..AlignmentConfig::default()
+        };
+        let f = |x: &[f32], rng: &mut ChaCha8Rng| mean(&alignment_cost(&p, &cond, x, &cfg, rng));
+        println!(
+            "t={level}: own {:.4} reversed {:.4} random {:.4}",
+            f(&own, &mut rng),
+            f(&reversed, &mut rng),
+            f(&random, &mut rng)
+        );
+    }
+    let cfg = AlignmentConfig::default();
+    let c_own = mean(&alignment_cost(&p, &cond, &own, &cfg, &mut rng));
+    let c_random = mean(&alignment_cost(&p, &cond, &random, &cfg, &mut rng));
+    let c_rev = mean(&alignment_cost(&p, &cond, &reversed, &cfg, &mut rng));
+    println!("C_pi: own {c_own:.4}, reversed {c_rev:.4}, random {c_random:.4}");
+    assert!(c_own * 1.5 < c_rev, "own {c_own} vs reversed {c_rev}");
+    assert!(c_own * 1.5 < c_random, "own {c_own} vs random {c_random}");
+}
