@@ -90,6 +90,11 @@ pub fn controller(
             cost.clone(),
             10,
         ))),
+        "guided" => Ok(Box::new(GuidedController::new(
+            policy.clone(),
+            cost.obstacles.clone(),
+            GuidedConfig::default(),
+        ))),
         other => bail!(
             "unknown method `{other}` (available: {})",
             METHODS.join(", ")
