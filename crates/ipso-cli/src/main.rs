@@ -24,6 +24,9 @@ enum Command {
     /// Evaluate a method on seeded trials.
     #[command(subcommand)]
     Eval(EvalCommand),
+    /// Table 1 rows: every method on the same trials.
+    #[command(subcommand)]
+    Table(TableCommand),
     /// Train a diffusion policy from a TOML config.
     Train(cmd::train::TrainArgs),
     /// Replay recorded demonstrations in the simulator and report the drift.
@@ -41,6 +44,13 @@ enum EvalCommand {
     Maze(cmd::eval_maze::EvalMazeArgs),
 }
 
+/// Tasks of `ipso table`.
+#[derive(Subcommand)]
+enum TableCommand {
+    /// The maze row.
+    Maze(cmd::table::TableMazeArgs),
+}
+
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
@@ -54,6 +64,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Collect(c) => cmd::collect::run(c),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Eval(EvalCommand::Maze(a)) => cmd::eval_maze::run(a),
+        Command::Table(TableCommand::Maze(a)) => cmd::table::run(a),
         Command::Train(a) => cmd::train::run(a),
         Command::Replay(r) => cmd::replay::run(r),
         Command::Bench(b) => cmd::bench::run(b),

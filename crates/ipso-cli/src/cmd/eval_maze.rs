@@ -119,8 +119,15 @@ pub fn render_trial(
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Run the evaluation.
+/// Run the evaluation and print its summary.
 pub fn run(a: EvalMazeArgs) -> Result<()> {
+    let summary = evaluate(&a)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(())
+}
+
+/// Run (or resume) the evaluation; returns the summary written to `summary.json`.
+pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
     if !matches!(a.obstacles.as_str(), "none" | "policy-path") {
         bail!(
             "--obstacles `{}` is not known (use `none` or `policy-path`)",
@@ -233,11 +240,10 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
         out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
-    println!("{}", serde_json::to_string_pretty(&summary)?);
     eprintln!(
         "{successes}/{} successes; results in {}",
         done.len(),
         out.display()
     );
-    Ok(())
+    Ok(summary)
 }

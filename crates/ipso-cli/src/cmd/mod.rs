@@ -8,4 +8,5 @@ pub mod datasets;
 pub mod demo;
 pub mod eval_maze;
 pub mod replay;
+pub mod table;
 pub mod train;
