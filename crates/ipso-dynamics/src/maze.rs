@@ -1,26 +1,14 @@
-//! The maze's analytic model: s' = s + clip(a), the displacement clipped to the environment's
-//! largest step, exactly as `MazeEnv::step` moves the agent.
+//! The maze's analytic model: s' = s + clip(a), with the environment's own clipping
+//! ([`clip_displacement`]), exactly as `MazeEnv::step` moves the agent (walls aside).
 
 use super::DynamicsModel;
+use ipso_envs::maze::clip_displacement;
 
 /// Point-agent dynamics of the maze (positions in cells, (row, col)).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MazeDynamics {
     /// Largest displacement per step, cells (the environment's `max_step`).
     pub max_step: f64,
-}
-
-impl MazeDynamics {
-    /// Clip a displacement to the largest step length.
-    pub fn clip(&self, a: [f64; 2]) -> [f64; 2] {
-        let n = (a[0] * a[0] + a[1] * a[1]).sqrt();
-        if n > self.max_step && n > 0.0 {
-            let s = self.max_step / n;
-            [a[0] * s, a[1] * s]
-        } else {
-            a
-        }
-    }
 }
 
 impl DynamicsModel for MazeDynamics {
@@ -37,7 +25,7 @@ impl DynamicsModel for MazeDynamics {
         for seq in actions.chunks_exact(horizon * 2) {
             let (mut r, mut c) = (state[0], state[1]);
             for a in seq.chunks_exact(2) {
-                let d = self.clip([a[0] as f64, a[1] as f64]);
+                let d = clip_displacement([a[0] as f64, a[1] as f64], self.max_step);
                 r += d[0];
                 c += d[1];
                 out.extend([r, c]);

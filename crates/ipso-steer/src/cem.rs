@@ -48,6 +48,24 @@ pub struct CemResult {
     pub history: Vec<f64>,
 }
 
+/// Per-dimension mean and standard deviation (floored at `min_std`) of equal-width vectors.
+pub fn fit_gaussian<S: AsRef<[f32]>>(elites: &[S], min_std: f64) -> (Vec<f64>, Vec<f64>) {
+    let d = elites.first().map_or(0, |e| e.as_ref().len());
+    let n = elites.len().max(1) as f64;
+    let mut mean = vec![0.0f64; d];
+    let mut std = vec![0.0f64; d];
+    for j in 0..d {
+        mean[j] = elites.iter().map(|e| e.as_ref()[j] as f64).sum::<f64>() / n;
+        let var = elites
+            .iter()
+            .map(|e| (e.as_ref()[j] as f64 - mean[j]).powi(2))
+            .sum::<f64>()
+            / n;
+        std[j] = var.sqrt().max(min_std);
+    }
+    (mean, std)
+}
+
 /// Minimise `score` (a batch of N flat candidates of width `mean.len()` → N costs) starting
 /// from `mean`/`std`; `seeds` are scored as part of the first population.
 pub fn cem_optimize(
@@ -88,18 +106,11 @@ pub fn cem_optimize(
             );
         }
         history.push(best.0);
-        let elites = &order[..n_elite.min(order.len())];
-        for j in 0..d {
-            let m =
-                elites.iter().map(|&e| pop[e * d + j] as f64).sum::<f64>() / elites.len() as f64;
-            let v = elites
-                .iter()
-                .map(|&e| (pop[e * d + j] as f64 - m).powi(2))
-                .sum::<f64>()
-                / elites.len() as f64;
-            mean[j] = m;
-            std[j] = v.sqrt().max(cfg.min_std);
-        }
+        let elites: Vec<&[f32]> = order[..n_elite.min(order.len())]
+            .iter()
+            .map(|&e| &pop[e * d..(e + 1) * d])
+            .collect();
+        (mean, std) = fit_gaussian(&elites, cfg.min_std);
     }
     CemResult {
         best: best.1,

@@ -4,7 +4,7 @@
 //! always runs CEM, on G alone.
 
 use crate::alignment::{AlignmentConfig, alignment_cost};
-use crate::cem::{CemConfig, cem_optimize};
+use crate::cem::{CemConfig, cem_optimize, fit_gaussian};
 use crate::controller::{Context, Controller, Decision, executed_slice};
 use crate::maze::{MazeObstacleCost, radial_proposals};
 use ipso_policy::DiffusionPolicy;
@@ -139,18 +139,7 @@ impl IpsoController {
             .take(cfg.cem.elites.max(1))
             .map(|&i| seeds[i].clone())
             .collect();
-        let d = h * a;
-        let mut mean = vec![0.0f64; d];
-        let mut std = vec![0.0f64; d];
-        for j in 0..d {
-            mean[j] = elites.iter().map(|e| e[j] as f64).sum::<f64>() / elites.len() as f64;
-            let var = elites
-                .iter()
-                .map(|e| (e[j] as f64 - mean[j]).powi(2))
-                .sum::<f64>()
-                / elites.len() as f64;
-            std[j] = var.sqrt().max(cfg.cem.min_std);
-        }
+        let (mean, std) = fit_gaussian(&elites, cfg.cem.min_std);
         let result = cem_optimize(&cfg.cem, mean, std, &elites, &mut score, ctx.rng);
         let mut best = result.best;
         p.unnormalize_actions(&mut best);

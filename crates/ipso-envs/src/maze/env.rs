@@ -290,18 +290,24 @@ impl MazeEnv {
     }
 
     fn clip(&self, a: [f64; 2]) -> [f64; 2] {
-        let a = if a[0].is_finite() && a[1].is_finite() {
-            a
-        } else {
-            [0.0, 0.0]
-        };
-        let n = a[0].hypot(a[1]);
-        if n > self.params.max_step {
-            let s = self.params.max_step / n;
-            [a[0] * s, a[1] * s]
-        } else {
-            a
-        }
+        clip_displacement(a, self.params.max_step)
+    }
+}
+
+/// The displacement a step actually applies: scaled down to `max_step` cells when longer; a
+/// non-finite action means no move. Planning models use it to predict exactly as the env moves.
+pub fn clip_displacement(a: [f64; 2], max_step: f64) -> [f64; 2] {
+    let a = if a[0].is_finite() && a[1].is_finite() {
+        a
+    } else {
+        [0.0, 0.0]
+    };
+    let n = a[0].hypot(a[1]);
+    if n > max_step {
+        let s = max_step / n;
+        [a[0] * s, a[1] * s]
+    } else {
+        a
     }
 }
 

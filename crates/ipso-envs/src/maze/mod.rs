@@ -19,7 +19,8 @@ pub mod render;
 mod tests;
 
 pub use env::{
-    MazeEnv, MazeError, MazeObs, MazeParams, SLOWEST_EXPERT_SPEED, positions_from_displacements,
+    MazeEnv, MazeError, MazeObs, MazeParams, SLOWEST_EXPERT_SPEED, clip_displacement,
+    positions_from_displacements,
 };
 pub use layout::{Cell, LayoutError, MazeLayout, Point};
 pub use obstacle::ObstacleSet;
