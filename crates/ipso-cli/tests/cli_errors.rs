@@ -88,3 +88,41 @@ fn bad_layout_and_bench_config() {
     assert_eq!(code, 1);
     assert!(err.contains("horizon"), "{err}");
 }
+
+/// The shipped policy, found from the crate directory.
+fn shipped_policy() -> String {
+    concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/maze").to_string()
+}
+
+#[test]
+fn bad_method_settings_and_resuming_with_other_settings() {
+    let dir = scratch("methods");
+    let bad = dir.join("methods.toml");
+    std::fs::write(&bad, "[ipso]\nw_algin = 3.0\n").unwrap();
+    let policy = shipped_policy();
+    let base = ["eval", "maze", "--policy", &policy, "--trials", "1"];
+    let (code, err) = ipso(&[&base[..], &["--methods", bad.to_str().unwrap()]].concat());
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("not a valid methods file") && err.contains("w_algin"),
+        "{err}"
+    );
+
+    let (code, err) = ipso(&[&base[..], &["--t-hat", "1.5"]].concat());
+    assert_eq!(code, 1);
+    assert!(err.contains("noise_level"), "{err}");
+
+    let out = dir.join("run");
+    let out_s = out.to_str().unwrap();
+    let (code, err) = ipso(&[&base[..], &["--method", "phr", "--out", out_s]].concat());
+    assert_eq!(code, 0, "{err}");
+    let (code, err) = ipso(
+        &[
+            &base[..],
+            &["--method", "phr", "--out", out_s, "--w-align", "5"],
+        ]
+        .concat(),
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("other settings"), "{err}");
+}

@@ -42,11 +42,12 @@ pub struct MazeDemoParams {
     pub accel: (f64, f64),
     /// Relative amplitude of a slow sinusoidal speed variation. Default 0.1.
     pub wobble: f64,
-    /// Largest offset of an intermediate waypoint from its cell centre, per axis. Default 0.2.
+    /// Largest offset of an intermediate waypoint from its cell centre, per axis. Default 0.12.
     pub lateral: f64,
-    /// Largest offset of the start from its cell centre, per axis. Default 0.25.
+    /// Largest offset of the start from its cell centre, per axis. Default 0.2.
     pub start_jitter: f64,
-    /// Smallest allowed distance from any wall along every step. Default 0.1.
+    /// Smallest allowed distance from any wall along every step. Default 0.25: corners are
+    /// rounded well inside the corridor, so a policy that imitates them has room to err.
     pub wall_margin: f64,
     /// Extra grid moves allowed for an alternative route. Default 4.
     pub route_slack: usize,
@@ -69,9 +70,9 @@ impl Default for MazeDemoParams {
             max_speed: 0.2,
             accel: (0.015, 0.03),
             wobble: 0.1,
-            lateral: 0.2,
-            start_jitter: 0.25,
-            wall_margin: 0.1,
+            lateral: 0.12,
+            start_jitter: 0.2,
+            wall_margin: 0.25,
             route_slack: 4,
             max_routes: 32,
             smoothing: 4,

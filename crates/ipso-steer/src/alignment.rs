@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 /// Settings of C_π.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct AlignmentConfig {
     /// Continuous noise level t̂ ∈ (0, 1]; 0.01 is the first step of a 100-step schedule.
     pub noise_level: f64,
@@ -25,6 +25,18 @@ impl Default for AlignmentConfig {
             draws: 1,
             common_noise: true,
         }
+    }
+}
+
+impl AlignmentConfig {
+    /// Check the settings; the message names the bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        crate::check(
+            self.noise_level.is_finite() && self.noise_level > 0.0 && self.noise_level <= 1.0,
+            "alignment.noise_level",
+            "must be in (0, 1] (a fraction of the training steps)",
+        )?;
+        crate::check(self.draws >= 1, "alignment.draws", "must be >= 1")
     }
 }
 

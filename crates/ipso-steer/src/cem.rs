@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 /// CEM settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CemConfig {
     /// Candidates per iteration.
     pub population: usize,
@@ -34,6 +34,30 @@ impl Default for CemConfig {
             lower: -1.0,
             upper: 1.0,
         }
+    }
+}
+
+impl CemConfig {
+    /// Check the settings; the message names the bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::check;
+        check(self.population >= 1, "cem.population", "must be >= 1")?;
+        check(
+            (1..=self.population).contains(&self.elites),
+            "cem.elites",
+            "must be in 1..=population",
+        )?;
+        check(self.iterations >= 1, "cem.iterations", "must be >= 1")?;
+        check(
+            self.min_std.is_finite() && self.min_std >= 0.0,
+            "cem.min_std",
+            "must be finite and >= 0",
+        )?;
+        check(
+            self.lower.is_finite() && self.upper.is_finite() && self.lower < self.upper,
+            "cem.lower/upper",
+            "need finite lower < upper",
+        )
     }
 }
 

@@ -14,7 +14,7 @@ use std::sync::Arc;
 
 /// Guidance settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GuidedConfig {
     /// Fraction of the denoising steps, at the end, that are guided.
     pub guided_fraction: f64,
@@ -37,6 +37,28 @@ impl Default for GuidedConfig {
             step_size: 0.05,
             margin: 0.3,
         }
+    }
+}
+
+impl GuidedConfig {
+    /// Check the settings; the message names the bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::check;
+        check(
+            (0.0..=1.0).contains(&self.guided_fraction),
+            "guided.guided_fraction",
+            "must be in [0, 1]",
+        )?;
+        check(
+            self.step_size.is_finite() && self.step_size >= 0.0,
+            "guided.step_size",
+            "must be finite and >= 0",
+        )?;
+        check(
+            self.margin.is_finite() && self.margin >= 0.0,
+            "guided.margin",
+            "must be finite and >= 0",
+        )
     }
 }
 

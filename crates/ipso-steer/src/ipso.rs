@@ -16,7 +16,7 @@ use std::sync::Arc;
 
 /// Settings of IPSO (and of the planner baseline, which ignores the alignment part).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct IpsoConfig {
     /// Switch threshold g on Σ G of the policy's sample (0: any predicted violation).
     pub threshold: f64,
@@ -57,6 +57,47 @@ impl Default for IpsoConfig {
             noise_std: 0.03,
             policy_samples: 8,
         }
+    }
+}
+
+impl IpsoConfig {
+    /// Check the settings; the message names the bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::check;
+        let weight = |v: f64| v.is_finite() && v >= 0.0;
+        check(
+            self.threshold.is_finite(),
+            "ipso.threshold",
+            "must be finite",
+        )?;
+        check(
+            weight(self.w_align),
+            "ipso.w_align",
+            "must be finite and >= 0",
+        )?;
+        check(weight(self.w_env), "ipso.w_env", "must be finite and >= 0")?;
+        check(
+            weight(self.w_margin),
+            "ipso.w_margin",
+            "must be finite and >= 0",
+        )?;
+        check(
+            !self.speeds.is_empty() && self.speeds.iter().all(|&s| s.is_finite() && s > 0.0),
+            "ipso.speeds",
+            "need at least one finite speed > 0",
+        )?;
+        check(
+            self.noise_std.is_finite() && self.noise_std >= 0.0,
+            "ipso.noise_std",
+            "must be finite and >= 0",
+        )?;
+        check(
+            self.proposals + self.policy_samples >= 1,
+            "ipso.proposals",
+            "proposals + policy_samples must be >= 1",
+        )?;
+        self.alignment.validate()?;
+        self.cem.validate()
     }
 }
 

@@ -13,3 +13,12 @@ pub mod phr;
 pub use alignment::{AlignmentConfig, alignment_cost};
 pub use cem::{CemConfig, CemResult, cem_optimize};
 pub use controller::{Controller, Decision, PolicyController};
+
+/// A check on a setting: `Ok` when `ok`, else the setting's name and what is allowed.
+pub(crate) fn check(ok: bool, name: &str, allowed: &str) -> Result<(), String> {
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{name}: {allowed}"))
+    }
+}

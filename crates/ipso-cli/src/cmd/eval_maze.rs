@@ -1,18 +1,20 @@
 //! `ipso eval maze`: run a method on seeded maze trials; results as JSONL (resumable),
 //! timings apart (so results are byte-identical for a seed), a summary, optional pictures.
 
+use super::methods::{MazeMethods, MethodArgs};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams, ObstacleSet};
 use ipso_eval::maze::{
-    MazeRunOptions, TrialRecord, TrialTrace, make_trials, obstacle_on_policy_path, run_maze_trial,
+    MazeRunOptions, TimingSummary, TrialPath, TrialRecord, TrialTiming, TrialTrace, make_trials,
+    obstacle_on_policy_path, run_maze_trial,
 };
 use ipso_eval::results::{append_jsonl, read_jsonl};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Controller, PolicyController};
-use ipso_steer::guided::{GuidedConfig, GuidedController};
-use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
+use ipso_steer::guided::GuidedController;
+use ipso_steer::ipso::{IpsoController, Objective};
 use ipso_steer::maze::MazeObstacleCost;
 use ipso_steer::phr::PhrController;
 use serde_json::json;
@@ -44,9 +46,13 @@ pub struct EvalMazeArgs {
     /// Write one PNG per trial into this directory.
     #[arg(long)]
     pub render: Option<PathBuf>,
-    /// Output directory (results.jsonl, timing.jsonl, summary.json).
+    /// Output directory (results.jsonl, timing.jsonl, paths.jsonl, summary.json,
+    /// timing.json, methods.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Method settings.
+    #[command(flatten)]
+    pub settings: MethodArgs,
 }
 
 /// Load a policy directory with a helpful message.
@@ -64,6 +70,7 @@ pub fn controller(
     method: &str,
     policy: &Arc<DiffusionPolicy>,
     obstacles: &[(usize, usize)],
+    settings: &MazeMethods,
 ) -> Result<Box<dyn Controller>> {
     let cost = MazeObstacleCost {
         dynamics: MazeDynamics {
@@ -71,13 +78,13 @@ pub fn controller(
         },
         obstacles: ObstacleSet::from_cells(obstacles.iter().copied()),
         agent_radius: MazeParams::default().agent_radius,
-        margin: 0.3,
+        margin: settings.margin,
     };
     let ipso = |objective| {
         Box::new(IpsoController::new(
             policy.clone(),
             cost.clone(),
-            IpsoConfig::default(),
+            settings.ipso.clone(),
             objective,
         )) as Box<dyn Controller>
     };
@@ -88,12 +95,12 @@ pub fn controller(
         "phr" => Ok(Box::new(PhrController::new(
             policy.clone(),
             cost.clone(),
-            10,
+            settings.phr_samples,
         ))),
         "guided" => Ok(Box::new(GuidedController::new(
             policy.clone(),
             cost.obstacles.clone(),
-            GuidedConfig::default(),
+            settings.guided.clone(),
         ))),
         other => bail!(
             "unknown method `{other}` (available: {})",
@@ -144,7 +151,8 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             policy.action_dim()
         );
     }
-    controller(&a.method, &policy, &[])?;
+    let settings = a.settings.resolve()?;
+    controller(&a.method, &policy, &[], &settings)?;
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "runs/eval/maze-{}-{}-s{}",
@@ -152,15 +160,21 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         ))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    check_same_settings(&out, a, &settings)?;
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
+    let paths_path = out.join("paths.jsonl");
     let mut done: Vec<TrialRecord> = read_jsonl(&results_path)?;
     done.retain(|r| r.trial < a.trials);
+    let keep = |t: usize| done.iter().any(|r| r.trial == t);
+    let mut timings: Vec<TrialTiming> = read_jsonl(&timing_path)?;
+    timings.retain(|t| keep(t.trial));
+    let mut paths: Vec<TrialPath> = read_jsonl(&paths_path)?;
+    paths.retain(|p| keep(p.trial));
     // Rewrite what is kept, dropping a line cut off by an interrupted run.
-    std::fs::write(&results_path, "")?;
-    for r in &done {
-        append_jsonl(&results_path, r)?;
-    }
+    rewrite_jsonl(&results_path, &done)?;
+    rewrite_jsonl(&timing_path, &timings)?;
+    rewrite_jsonl(&paths_path, &paths)?;
     if !done.is_empty() {
         eprintln!(
             "resuming: {} of {} trials already done",
@@ -187,7 +201,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             env.add_obstacle(c)?;
         }
         let cells: Vec<(usize, usize)> = obstacle.into_iter().collect();
-        let mut ctrl = controller(&a.method, &policy, &cells)?;
+        let mut ctrl = controller(&a.method, &policy, &cells, &settings)?;
         let (record, trace) = run_maze_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
         eprintln!(
             "trial {:3}: {:?} -> {:?} {} in {} steps ({:.1} s)",
@@ -211,11 +225,21 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
                 &dir.join(format!("trial_{:03}.png", trial.index)),
             )?;
         }
-        append_jsonl(&results_path, &record)?;
+        let timing = TrialTiming {
+            trial: trial.index,
+            wall_s: trace.wall_s,
+            replans: trace.replans.clone(),
+        };
+        append_jsonl(&timing_path, &timing)?;
         append_jsonl(
-            &timing_path,
-            &json!({"trial": trial.index, "wall_s": trace.wall_s}),
+            &paths_path,
+            &TrialPath {
+                trial: trial.index,
+                path: trace.path.clone(),
+            },
         )?;
+        append_jsonl(&results_path, &record)?;
+        timings.push(timing);
         done.push(record);
     }
     done.sort_by_key(|r| r.trial);
@@ -240,10 +264,67 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         out.join("summary.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
+    let timing = TimingSummary::of(&timings);
+    std::fs::write(
+        out.join("timing.json"),
+        serde_json::to_string_pretty(&timing)?,
+    )?;
     eprintln!(
-        "{successes}/{} successes; results in {}",
+        "{successes}/{} successes; {:.1} s of trials; median planner call {}; results in {}",
         done.len(),
+        timing.total_s,
+        timing
+            .median_planned_call_s
+            .map_or("-".to_string(), |s| format!("{:.3} s", s)),
         out.display()
     );
     Ok(summary)
+}
+
+/// Replace a JSONL file's contents by `records`.
+fn rewrite_jsonl<T: serde::Serialize>(path: &Path, records: &[T]) -> Result<()> {
+    std::fs::write(path, "").with_context(|| format!("cannot write {}", path.display()))?;
+    for r in records {
+        append_jsonl(path, r)?;
+    }
+    Ok(())
+}
+
+/// FNV-1a hash of the policy's weight file, so results of a retrained policy are never mixed
+/// with older ones.
+fn weights_fingerprint(dir: &Path) -> Result<String> {
+    let file = dir.join("model.safetensors");
+    let bytes = std::fs::read(&file).with_context(|| format!("cannot read {}", file.display()))?;
+    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
+    Ok(format!("{hash:016x}"))
+}
+
+/// Record the run's settings in `methods.json`; a resumed run must use the same ones, or its
+/// trials would mix two configurations.
+fn check_same_settings(out: &Path, a: &EvalMazeArgs, settings: &MazeMethods) -> Result<()> {
+    let current = json!({
+        "method": a.method,
+        "obstacles": a.obstacles,
+        "layout": a.layout,
+        "seed": a.seed,
+        "policy": a.policy.display().to_string(),
+        "policy_weights_fnv1a": weights_fingerprint(&a.policy)?,
+        "settings": settings,
+    });
+    let path = out.join("methods.json");
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        let before: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not valid JSON", path.display()))?;
+        if before != current {
+            bail!(
+                "{} holds results made with other settings ({}); use another --out or delete it",
+                out.display(),
+                path.display()
+            );
+        }
+    }
+    std::fs::write(&path, serde_json::to_string_pretty(&current)?)
+        .with_context(|| format!("cannot write {}", path.display()))
 }

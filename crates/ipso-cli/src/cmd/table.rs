@@ -3,9 +3,14 @@
 //! reference paper's row beside it. Each method's results resume independently.
 
 use super::eval_maze::{EvalMazeArgs, evaluate};
-use anyhow::Result;
+use super::methods::MethodArgs;
+use anyhow::{Context, Result};
 use clap::Args;
+use ipso_envs::maze::{MazeLayout, save_image_png};
+use ipso_eval::maze::{Panel, TimingSummary, TrialPath, TrialRecord, TrialTiming, figure1};
+use ipso_eval::results::read_jsonl;
 use serde_json::json;
+use std::path::Path;
 use std::path::PathBuf;
 
 /// Arguments of `ipso table maze`.
@@ -26,9 +31,13 @@ pub struct TableMazeArgs {
     /// Output directory (per-method results, table.md, table.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Write per-trial pictures under DIR/<method>/.
+    /// Write per-trial pictures under DIR/<method>-<obstacles>/ and Figure-1-style
+    /// pictures (policy | planner | IPSO, left to right) under DIR/figure1/.
     #[arg(long)]
     pub render: Option<PathBuf>,
+    /// Method settings.
+    #[command(flatten)]
+    pub settings: MethodArgs,
 }
 
 /// (column, method, obstacles, the paper's successes out of 33).
@@ -62,6 +71,7 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
                 .as_ref()
                 .map(|d| d.join(format!("{method}-{obstacles}"))),
             out: Some(out.join(format!("{method}-{obstacles}"))),
+            settings: a.settings.clone(),
         })?;
         cells.push(json!({
             "column": column,
@@ -98,5 +108,77 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
     )?;
     println!("{md}");
     eprintln!("written to {}", out.join("table.md").display());
+    report_timing(&out)?;
+    if let Some(dir) = &a.render {
+        let layout = MazeLayout::named_or_file(&a.layout)?;
+        let n = write_figure1(&layout, &out, &dir.join("figure1"))?;
+        eprintln!(
+            "{n} Figure-1 pictures (policy | planner | IPSO) in {}",
+            dir.join("figure1").display()
+        );
+    }
     Ok(())
+}
+
+/// Print the wall times of every column and write them to `timing.json` (apart from the
+/// table, which is identical for a seed).
+fn report_timing(out: &Path) -> Result<()> {
+    let mut all = serde_json::Map::new();
+    let mut total = 0.0;
+    for (column, method, obstacles, _) in ROWS {
+        let lines: Vec<TrialTiming> = read_jsonl(
+            &out.join(format!("{method}-{obstacles}"))
+                .join("timing.jsonl"),
+        )?;
+        let t = TimingSummary::of(&lines);
+        total += t.total_s;
+        eprintln!(
+            "{column:>20}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
+            t.total_s,
+            t.median_trial_s.unwrap_or(0.0),
+            t.median_planned_call_s.map_or("-".to_string(), |s| format!(
+                "{s:.3} s ({} calls)",
+                t.planned_calls
+            ))
+        );
+        all.insert(column.to_string(), serde_json::to_value(&t)?);
+    }
+    eprintln!("{:>20}: {total:7.1} s", "whole table");
+    all.insert("total_s".to_string(), json!(total));
+    std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&all)?)?;
+    Ok(())
+}
+
+/// Draw policy | planner | IPSO for every trial all three finished; returns how many.
+fn write_figure1(layout: &MazeLayout, out: &Path, dir: &Path) -> Result<usize> {
+    let load = |method: &str| -> Result<(Vec<TrialRecord>, Vec<TrialPath>)> {
+        let d = out.join(format!("{method}-policy-path"));
+        Ok((
+            read_jsonl(&d.join("results.jsonl"))?,
+            read_jsonl(&d.join("paths.jsonl"))?,
+        ))
+    };
+    let runs = [load("policy")?, load("planner")?, load("ipso")?];
+    let mut written = 0;
+    for first in &runs[0].0 {
+        let mut panels = Vec::new();
+        for (records, paths) in &runs {
+            let rec = records.iter().find(|r| r.trial == first.trial);
+            let path = paths.iter().find(|p| p.trial == first.trial);
+            if let (Some(rec), Some(path)) = (rec, path) {
+                panels.push(Panel {
+                    path: &path.path,
+                    success: rec.success,
+                });
+            }
+        }
+        if panels.len() < runs.len() {
+            continue;
+        }
+        let img = figure1(layout, &first.obstacles, first.start, first.goal, &panels)?;
+        let file = dir.join(format!("trial_{:03}.png", first.trial));
+        save_image_png(&img, &file).with_context(|| format!("cannot write {}", file.display()))?;
+        written += 1;
+    }
+    Ok(written)
 }

@@ -24,4 +24,4 @@ pub use env::{
 };
 pub use layout::{Cell, LayoutError, MazeLayout, Point};
 pub use obstacle::ObstacleSet;
-pub use render::{LineStyle, MazeFigure, PALETTE, RenderError, Rgb};
+pub use render::{LineStyle, MazeFigure, PALETTE, RenderError, Rgb, save_image_png, side_by_side};

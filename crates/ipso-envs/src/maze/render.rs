@@ -225,19 +225,41 @@ impl<'a> MazeFigure<'a> {
     /// Render and write a PNG (always PNG, whatever the file's extension); missing parent
     /// directories are created.
     pub fn save_png(&self, path: impl AsRef<Path>) -> Result<(), RenderError> {
-        let path = path.as_ref();
-        let img = self.render()?;
-        let err = |e: &dyn std::fmt::Display| RenderError::Write {
-            path: path.display().to_string(),
-            reason: e.to_string(),
-        };
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
-        }
-        let file = std::fs::File::create(path).map_err(|e| err(&e))?;
-        let enc = image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file));
-        img.write_with_encoder(enc).map_err(|e| err(&e))
+        save_image_png(&self.render()?, path)
     }
+}
+
+/// Panels laid out left to right on a white background, `gap` pixels apart (heights may
+/// differ; shorter panels are top-aligned).
+pub fn side_by_side(panels: &[image::RgbImage], gap: u32) -> image::RgbImage {
+    let n = panels.len() as u32;
+    let width = panels.iter().map(|p| p.width()).sum::<u32>() + gap * n.saturating_sub(1);
+    let height = panels.iter().map(|p| p.height()).max().unwrap_or(0);
+    let mut out = image::RgbImage::from_pixel(width.max(1), height.max(1), image::Rgb(FREE));
+    let mut x0 = 0;
+    for p in panels {
+        for (x, y, px) in p.enumerate_pixels() {
+            out.put_pixel(x0 + x, y, *px);
+        }
+        x0 += p.width() + gap;
+    }
+    out
+}
+
+/// Write an image as PNG (whatever the file's extension); missing parent directories are
+/// created.
+pub fn save_image_png(img: &image::RgbImage, path: impl AsRef<Path>) -> Result<(), RenderError> {
+    let path = path.as_ref();
+    let err = |e: &dyn std::fmt::Display| RenderError::Write {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
+    }
+    let file = std::fs::File::create(path).map_err(|e| err(&e))?;
+    let enc = image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file));
+    img.write_with_encoder(enc).map_err(|e| err(&e))
 }
 
 #[cfg(test)]
@@ -248,6 +270,18 @@ mod tests {
         let x = ((p[1] + 0.5) * px as f64) as u32;
         let y = ((p[0] + 0.5) * px as f64) as u32;
         img.get_pixel(x, y).0
+    }
+
+    #[test]
+    fn panels_sit_side_by_side_with_a_white_gap() {
+        let a = image::RgbImage::from_pixel(3, 2, image::Rgb([1, 2, 3]));
+        let b = image::RgbImage::from_pixel(2, 4, image::Rgb([9, 8, 7]));
+        let img = side_by_side(&[a, b], 5);
+        assert_eq!(img.dimensions(), (3 + 5 + 2, 4));
+        assert_eq!(img.get_pixel(2, 1).0, [1, 2, 3]);
+        assert_eq!(img.get_pixel(2, 3).0, FREE, "below the shorter panel");
+        assert_eq!(img.get_pixel(5, 0).0, FREE, "in the gap");
+        assert_eq!(img.get_pixel(8, 3).0, [9, 8, 7]);
     }
 
     #[test]

@@ -1,10 +1,16 @@
 //! The maze protocol: seeded trials (start, goal, optional obstacle), the receding-horizon
-//! runner, per-trial records and Figure-1-style pictures.
+//! runner, per-trial records, timings and executed paths.
 
+mod figure;
 mod placement;
 mod runner;
+mod timing;
 mod trials;
 
+pub use figure::{Panel, figure1, panel_color};
 pub use placement::obstacle_on_policy_path;
-pub use runner::{MazeRunOptions, TrialRecord, TrialTrace, run_maze_trial};
+pub use runner::{
+    MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace, run_maze_trial,
+};
+pub use timing::{TimingSummary, median};
 pub use trials::{MazeTrial, make_trials};

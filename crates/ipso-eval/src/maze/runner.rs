@@ -56,6 +56,17 @@ pub struct TrialTrace {
     pub path: Vec<Point>,
     /// Kept sampled sequences as positions, each starting at the agent's position then.
     pub samples: Vec<Vec<Point>>,
+    /// Wall time of every controller call, seconds, with whether the planner ran in it.
+    pub replans: Vec<ReplanTime>,
+}
+
+/// Wall time of one controller call.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ReplanTime {
+    /// Seconds the call took.
+    pub wall_s: f64,
+    /// True when the planner (CEM) chose the actions in this call.
+    pub planned: bool,
 }
 
 /// Positions of a displacement sequence's executed part onward, from `pos`.
@@ -94,11 +105,16 @@ pub fn run_maze_trial(
     while outcome.is_none() && env.steps() < env.max_steps() {
         let flat: Vec<f32> = history.iter().flatten().copied().collect();
         let pos = env.obs().pos;
+        let call = Instant::now();
         let decision = controller.decide(Context {
             obs_history: &flat,
             plan_state: &pos,
             rng: &mut rng,
         })?;
+        trace.replans.push(ReplanTime {
+            wall_s: call.elapsed().as_secs_f64(),
+            planned: decision.planned,
+        });
         if opts.keep_samples_every > 0 && replans.is_multiple_of(opts.keep_samples_every) {
             for s in &decision.samples {
                 trace
@@ -146,4 +162,24 @@ pub fn run_maze_trial(
     };
     trace.wall_s = started.elapsed().as_secs_f64();
     Ok((record, trace))
+}
+
+/// One line of `timing.jsonl`: a trial's wall time and its controller calls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialTiming {
+    /// Trial index.
+    pub trial: usize,
+    /// Wall time of the whole trial, seconds.
+    pub wall_s: f64,
+    /// Every controller call of the trial.
+    pub replans: Vec<ReplanTime>,
+}
+
+/// One line of `paths.jsonl`: a trial's executed path (for pictures made after the run).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialPath {
+    /// Trial index.
+    pub trial: usize,
+    /// Executed positions, start included.
+    pub path: Vec<Point>,
 }
