@@ -1,12 +1,12 @@
-//! IPSO and the planner-only baseline on the maze: sample the policy, predict it with the
-//! dynamics model, and when the prediction violates the obstacle (Σ G > g) run CEM on
-//! w_π · C_π + w_G · G (+ a smooth margin term) from radial proposals. The planner baseline
-//! always runs CEM, on G alone.
+//! IPSO and the planner-only baseline, for any task ([`crate::cost::TaskCost`]): sample the
+//! policy, predict it with the dynamics model, and when the prediction violates the obstacle
+//! (Σ G > g) run CEM on w_π · C_π + w_G · G (+ a smooth margin term) from radial proposals.
+//! The planner baseline always runs CEM, on G alone.
 
 use crate::alignment::{AlignmentConfig, alignment_cost};
 use crate::cem::{CemConfig, cem_optimize, fit_gaussian};
 use crate::controller::{Context, Controller, Decision, executed_slice};
-use crate::maze::{MazeObstacleCost, radial_proposals};
+use crate::cost::{ProposalSpec, TaskCost};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use rand::SeedableRng;
@@ -110,19 +110,19 @@ pub enum Objective {
     PlannerOnly,
 }
 
-/// IPSO (or the planner baseline) on the maze.
-pub struct IpsoController {
+/// IPSO (or the planner baseline), for any task cost.
+pub struct IpsoController<C: TaskCost> {
     policy: Arc<DiffusionPolicy>,
-    cost: MazeObstacleCost,
+    cost: C,
     cfg: IpsoConfig,
     objective: Objective,
 }
 
-impl IpsoController {
+impl<C: TaskCost> IpsoController<C> {
     /// Build a controller for `objective`.
     pub fn new(
         policy: Arc<DiffusionPolicy>,
-        cost: MazeObstacleCost,
+        cost: C,
         cfg: IpsoConfig,
         objective: Objective,
     ) -> Self {
@@ -139,14 +139,15 @@ impl IpsoController {
         let (h, a) = (p.horizon(), p.action_dim());
         let from = p.meta.obs_steps - 1;
         let cond = p.normalize_obs(ctx.obs_history)?;
-        let mut seeds: Vec<Vec<f32>> = radial_proposals(
-            self.cfg.proposals,
-            h,
-            &self.cfg.speeds,
-            self.cfg.noise_rounds,
-            self.cfg.noise_std,
-            ctx.rng,
-        );
+        let spec = ProposalSpec {
+            count: self.cfg.proposals,
+            speeds: &self.cfg.speeds,
+            noise_rounds: self.cfg.noise_rounds,
+            noise_std: self.cfg.noise_std,
+        };
+        let mut seeds = self
+            .cost
+            .radial_proposals(ctx.plan_state, &spec, h, ctx.rng);
         if self.objective == Objective::Ipso {
             seeds.extend(policy_seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
         }
@@ -188,7 +189,7 @@ impl IpsoController {
     }
 }
 
-impl Controller for IpsoController {
+impl<C: TaskCost> Controller for IpsoController<C> {
     fn name(&self) -> &str {
         match self.objective {
             Objective::Ipso => "ipso",

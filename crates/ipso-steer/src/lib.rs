@@ -5,6 +5,7 @@
 pub mod alignment;
 pub mod cem;
 pub mod controller;
+pub mod cost;
 pub mod guided;
 pub mod ipso;
 pub mod maze;
@@ -13,6 +14,7 @@ pub mod phr;
 pub use alignment::{AlignmentConfig, alignment_cost};
 pub use cem::{CemConfig, CemResult, cem_optimize};
 pub use controller::{Controller, Decision, PolicyController};
+pub use cost::{EnvCost, ProposalSpec, TaskCost};
 
 /// A check on a setting: `Ok` when `ok`, else the setting's name and what is allowed.
 pub(crate) fn check(ok: bool, name: &str, allowed: &str) -> Result<(), String> {

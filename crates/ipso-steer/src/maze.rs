@@ -111,6 +111,36 @@ pub fn radial_proposals(
         .collect()
 }
 
+impl crate::cost::TaskCost for MazeObstacleCost {
+    fn evaluate(
+        &self,
+        plan_state: &[f64],
+        raw: &[f32],
+        horizon: usize,
+        from: usize,
+    ) -> Vec<EnvCost> {
+        MazeObstacleCost::evaluate(self, plan_state, raw, horizon, from)
+    }
+
+    /// Constant displacements (the maze's actions), see [`radial_proposals`].
+    fn radial_proposals(
+        &self,
+        _plan_state: &[f64],
+        spec: &crate::cost::ProposalSpec<'_>,
+        horizon: usize,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Vec<Vec<f32>> {
+        radial_proposals(
+            spec.count,
+            horizon,
+            spec.speeds,
+            spec.noise_rounds,
+            spec.noise_std,
+            rng,
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,21 +2,21 @@
 //! and execute the one of lowest Σ G (ties: the first sample).
 
 use crate::controller::{Context, Controller, Decision, executed_slice};
-use crate::maze::MazeObstacleCost;
+use crate::cost::TaskCost;
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use std::sync::Arc;
 
-/// The post-hoc ranking baseline on the maze.
-pub struct PhrController {
+/// The post-hoc ranking baseline, for any task cost.
+pub struct PhrController<C: TaskCost> {
     policy: Arc<DiffusionPolicy>,
-    cost: MazeObstacleCost,
+    cost: C,
     samples: usize,
 }
 
-impl PhrController {
+impl<C: TaskCost> PhrController<C> {
     /// Rank `samples` (10 in the reference) policy samples per replan.
-    pub fn new(policy: Arc<DiffusionPolicy>, cost: MazeObstacleCost, samples: usize) -> Self {
+    pub fn new(policy: Arc<DiffusionPolicy>, cost: C, samples: usize) -> Self {
         Self {
             policy,
             cost,
@@ -36,7 +36,7 @@ pub fn argmin_first(costs: &[f64]) -> usize {
     best
 }
 
-impl Controller for PhrController {
+impl<C: TaskCost> Controller for PhrController<C> {
     fn name(&self) -> &str {
         "phr"
     }
