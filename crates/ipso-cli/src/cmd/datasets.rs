@@ -34,10 +34,11 @@ pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
 
 /// A PushT store path as given, or (when relative and absent) under `IPSO_DATA_DIR`.
 fn resolve_pusht_store(path: &Path) -> PathBuf {
-    if path.is_relative() && !path.exists() {
-        if let Some(dir) = std::env::var_os("IPSO_DATA_DIR").filter(|d| !d.is_empty()) {
-            return Path::new(&dir).join(path);
-        }
+    if path.is_relative()
+        && !path.exists()
+        && let Some(dir) = std::env::var_os("IPSO_DATA_DIR").filter(|d| !d.is_empty())
+    {
+        return Path::new(&dir).join(path);
     }
     path.to_path_buf()
 }
