@@ -2,4 +2,6 @@
 //! pictures of trials.
 
 pub mod maze;
+pub mod pusht;
 pub mod results;
+pub mod seeds;

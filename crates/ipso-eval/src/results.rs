@@ -81,3 +81,61 @@ pub fn append_jsonl<T: Serialize>(path: &Path, record: &T) -> Result<(), Results
     let line = serde_json::to_string(record).expect("records serialise");
     writeln!(f, "{line}").map_err(io)
 }
+
+/// A results line that belongs to one trial.
+pub trait TrialLine {
+    /// The trial's index.
+    fn trial(&self) -> usize;
+}
+
+/// Resume a per-trial JSONL file: read it, keep the lines of trials `keep` accepts (at most
+/// one per trial, the first), rewrite the file with exactly those (dropping a line cut off by
+/// an interrupted run) and return them.
+pub fn resume_jsonl<T>(path: &Path, keep: impl Fn(usize) -> bool) -> Result<Vec<T>, ResultsError>
+where
+    T: Serialize + DeserializeOwned + TrialLine,
+{
+    let mut lines: Vec<T> = read_jsonl(path)?;
+    let mut seen = std::collections::HashSet::new();
+    lines.retain(|l| keep(l.trial()) && seen.insert(l.trial()));
+    std::fs::write(path, "").map_err(|source| ResultsError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    for l in &lines {
+        append_jsonl(path, l)?;
+    }
+    Ok(lines)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, PartialEq, Serialize, serde::Deserialize)]
+    struct Line {
+        trial: usize,
+        v: f64,
+    }
+
+    impl TrialLine for Line {
+        fn trial(&self) -> usize {
+            self.trial
+        }
+    }
+
+    #[test]
+    fn resume_keeps_finished_trials_once_and_drops_a_cut_line() {
+        let path = std::env::temp_dir().join(format!("ipso-resume-{}.jsonl", std::process::id()));
+        std::fs::write(
+            &path,
+            "{\"trial\":0,\"v\":1.0}\n{\"trial\":2,\"v\":3.0}\n{\"trial\":0,\"v\":9.0}\n{\"trial\":5,\"v\":",
+        )
+        .unwrap();
+        let kept: Vec<Line> = resume_jsonl(&path, |t| t < 4).unwrap();
+        assert_eq!(kept, [Line { trial: 0, v: 1.0 }, Line { trial: 2, v: 3.0 }]);
+        let again: Vec<Line> = read_jsonl(&path).unwrap();
+        assert_eq!(again, kept, "the file holds exactly the kept lines");
+        std::fs::remove_file(&path).unwrap();
+    }
+}

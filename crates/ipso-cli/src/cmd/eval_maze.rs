@@ -2,6 +2,7 @@
 //! timings apart (so results are byte-identical for a seed), a summary, optional pictures.
 
 use super::methods::{MazeMethods, MethodArgs};
+use super::run_dir::{check_same_settings, file_fingerprint};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_dynamics::maze::MazeDynamics;
@@ -10,7 +11,7 @@ use ipso_eval::maze::{
     MazeRunOptions, TimingSummary, TrialPath, TrialRecord, TrialTiming, TrialTrace, make_trials,
     obstacle_on_policy_path, run_maze_trial,
 };
-use ipso_eval::results::{append_jsonl, read_jsonl};
+use ipso_eval::results::{append_jsonl, resume_jsonl};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Controller, PolicyController};
 use ipso_steer::guided::GuidedController;
@@ -160,21 +161,26 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         ))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    check_same_settings(&out, a, &settings)?;
+    check_same_settings(
+        &out,
+        &json!({
+            "method": a.method,
+            "obstacles": a.obstacles,
+            "layout": a.layout,
+            "seed": a.seed,
+            "policy": a.policy.display().to_string(),
+            "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
+            "settings": settings,
+        }),
+    )?;
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
     let paths_path = out.join("paths.jsonl");
-    let mut done: Vec<TrialRecord> = read_jsonl(&results_path)?;
-    done.retain(|r| r.trial < a.trials);
-    let keep = |t: usize| done.iter().any(|r| r.trial == t);
-    let mut timings: Vec<TrialTiming> = read_jsonl(&timing_path)?;
-    timings.retain(|t| keep(t.trial));
-    let mut paths: Vec<TrialPath> = read_jsonl(&paths_path)?;
-    paths.retain(|p| keep(p.trial));
-    // Rewrite what is kept, dropping a line cut off by an interrupted run.
-    rewrite_jsonl(&results_path, &done)?;
-    rewrite_jsonl(&timing_path, &timings)?;
-    rewrite_jsonl(&paths_path, &paths)?;
+    // Keep finished trials (a line cut off by an interrupted run is dropped).
+    let mut done: Vec<TrialRecord> = resume_jsonl(&results_path, |t| t < a.trials)?;
+    let finished: Vec<usize> = done.iter().map(|r| r.trial).collect();
+    let mut timings: Vec<TrialTiming> = resume_jsonl(&timing_path, |t| finished.contains(&t))?;
+    resume_jsonl::<TrialPath>(&paths_path, |t| finished.contains(&t))?;
     if !done.is_empty() {
         eprintln!(
             "resuming: {} of {} trials already done",
@@ -279,52 +285,4 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         out.display()
     );
     Ok(summary)
-}
-
-/// Replace a JSONL file's contents by `records`.
-fn rewrite_jsonl<T: serde::Serialize>(path: &Path, records: &[T]) -> Result<()> {
-    std::fs::write(path, "").with_context(|| format!("cannot write {}", path.display()))?;
-    for r in records {
-        append_jsonl(path, r)?;
-    }
-    Ok(())
-}
-
-/// FNV-1a hash of the policy's weight file, so results of a retrained policy are never mixed
-/// with older ones.
-fn weights_fingerprint(dir: &Path) -> Result<String> {
-    let file = dir.join("model.safetensors");
-    let bytes = std::fs::read(&file).with_context(|| format!("cannot read {}", file.display()))?;
-    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    });
-    Ok(format!("{hash:016x}"))
-}
-
-/// Record the run's settings in `methods.json`; a resumed run must use the same ones, or its
-/// trials would mix two configurations.
-fn check_same_settings(out: &Path, a: &EvalMazeArgs, settings: &MazeMethods) -> Result<()> {
-    let current = json!({
-        "method": a.method,
-        "obstacles": a.obstacles,
-        "layout": a.layout,
-        "seed": a.seed,
-        "policy": a.policy.display().to_string(),
-        "policy_weights_fnv1a": weights_fingerprint(&a.policy)?,
-        "settings": settings,
-    });
-    let path = out.join("methods.json");
-    if let Ok(text) = std::fs::read_to_string(&path) {
-        let before: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not valid JSON", path.display()))?;
-        if before != current {
-            bail!(
-                "{} holds results made with other settings ({}); use another --out or delete it",
-                out.display(),
-                path.display()
-            );
-        }
-    }
-    std::fs::write(&path, serde_json::to_string_pretty(&current)?)
-        .with_context(|| format!("cannot write {}", path.display()))
 }

@@ -9,5 +9,6 @@ pub mod demo;
 pub mod eval_maze;
 pub mod methods;
 pub mod replay;
+pub mod run_dir;
 pub mod table;
 pub mod train;

@@ -132,46 +132,23 @@ fn run_pusht(a: ReplayPushtArgs) -> Result<()> {
 }
 
 /// Replay episode `ep` again, recording a frame per step, and save them as a GIF.
-fn write_gif(env: &mut PushT, ds: &PushTDataset, ep: usize, path: &PathBuf) -> Result<()> {
-    use image::codecs::gif::{GifEncoder, Repeat};
-    use image::{Delay, Frame, RgbaImage};
-    let mut frames: Vec<Frame> = Vec::new();
+fn write_gif(env: &mut PushT, ds: &PushTDataset, ep: usize, path: &std::path::Path) -> Result<()> {
+    let mut scenes = Vec::new();
     replay(
         env,
         &ds.episode_states(ep)?,
         &ds.episode_actions(ep)?,
         |e| {
-            let rgb = e.render();
-            let n = e.params().world_size as usize;
-            let half = n / 2;
-            let mut img = RgbaImage::new(half as u32, half as u32);
-            for y in 0..half {
-                for x in 0..half {
-                    let i = ((2 * y) * n + 2 * x) * 3;
-                    img.put_pixel(
-                        x as u32,
-                        y as u32,
-                        image::Rgba([rgb[i], rgb[i + 1], rgb[i + 2], 255]),
-                    );
-                }
-            }
-            frames.push(Frame::from_parts(
-                img,
-                0,
-                0,
-                Delay::from_numer_denom_ms(100, 1),
-            ));
+            scenes.push(ipso_eval::pusht::SceneState {
+                agent: e.agent().0,
+                block: e.block_pose(),
+                action: None,
+            })
         },
     )?;
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir)?;
-    }
-    let file =
-        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut enc = GifEncoder::new_with_speed(file, 20);
-    enc.set_repeat(Repeat::Infinite)?;
-    enc.encode_frames(frames)?;
-    Ok(())
+    let (params, goal) = (env.params().clone(), env.goal());
+    ipso_eval::pusht::write_gif(&params, goal, &[], &scenes, path)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Numbers of a JSON array.

@@ -183,3 +183,21 @@ pub struct TrialPath {
     /// Executed positions, start included.
     pub path: Vec<Point>,
 }
+
+impl crate::results::TrialLine for TrialRecord {
+    fn trial(&self) -> usize {
+        self.trial
+    }
+}
+
+impl crate::results::TrialLine for TrialTiming {
+    fn trial(&self) -> usize {
+        self.trial
+    }
+}
+
+impl crate::results::TrialLine for TrialPath {
+    fn trial(&self) -> usize {
+        self.trial
+    }
+}

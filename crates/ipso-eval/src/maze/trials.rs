@@ -1,8 +1,8 @@
 //! Seeded maze trials: trial i of seed S always has the same start and goal cells.
 
+pub use crate::seeds::trial_rng;
 use ipso_envs::maze::{Cell, MazeLayout};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 /// One trial of the maze protocol.
@@ -14,13 +14,6 @@ pub struct MazeTrial {
     pub start: Cell,
     /// Goal cell (distinct from the start).
     pub goal: Cell,
-}
-
-/// The generator of trial `index` for run seed `seed` (independent of other trials).
-pub fn trial_rng(seed: u64, index: usize) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(index as u64);
-    rng
 }
 
 /// `n` trials with random distinct free start and goal cells.

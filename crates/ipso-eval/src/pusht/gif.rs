@@ -1,0 +1,51 @@
+//! Animated GIFs of PushT trials: one visualisation frame (goal, block, agent, obstacles, the
+//! action target) per step, at half the 512-pixel canvas, 10 frames per second.
+
+use super::runner::SceneState;
+use image::codecs::gif::{GifEncoder, Repeat};
+use image::{Delay, Frame, RgbaImage};
+use ipso_envs::pusht::render::{Scene, render_frame};
+use ipso_envs::pusht::{Obstacle, Pose, PushTParams};
+use std::path::Path;
+
+/// Write `scenes` as a GIF (missing parent directories are created).
+pub fn write_gif(
+    params: &PushTParams,
+    goal: Pose,
+    obstacles: &[Obstacle],
+    scenes: &[SceneState],
+    path: &Path,
+) -> std::io::Result<()> {
+    let n = params.world_size as usize;
+    let half = n / 2;
+    let frames: Vec<Frame> = scenes
+        .iter()
+        .map(|s| {
+            let rgb = render_frame(&Scene {
+                params,
+                agent: s.agent,
+                block: s.block,
+                goal,
+                obstacles,
+                action: s.action,
+            });
+            let mut img = RgbaImage::new(half as u32, half as u32);
+            for y in 0..half {
+                for x in 0..half {
+                    let i = ((2 * y) * n + 2 * x) * 3;
+                    let px = image::Rgba([rgb[i], rgb[i + 1], rgb[i + 2], 255]);
+                    img.put_pixel(x as u32, y as u32, px);
+                }
+            }
+            Frame::from_parts(img, 0, 0, Delay::from_numer_denom_ms(100, 1))
+        })
+        .collect();
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    let file = std::fs::File::create(path)?;
+    let mut enc = GifEncoder::new_with_speed(file, 20);
+    enc.set_repeat(Repeat::Infinite)
+        .map_err(std::io::Error::other)?;
+    enc.encode_frames(frames).map_err(std::io::Error::other)
+}

@@ -1,0 +1,189 @@
+//! Running one PushT trial in receding horizon: the controller decides a chunk from the last
+//! To keypoint observations, the chunk is executed step by step, until success (coverage >
+//! 0.95), an obstacle contact, or the step limit (300).
+//!
+//! The planning state handed to controllers (and through them to dynamics models) is
+//! `[obs_{t-1} (20), obs_t (20), agent_vx, agent_vy]`: the last two keypoint observations and
+//! the agent's velocity (px/s), [`PLAN_STATE_DIM`] floats.
+
+use super::trials::PushTTrial;
+use crate::maze::ReplanTime;
+use crate::seeds::trial_rng;
+use ipso_envs::Violation;
+use ipso_envs::pusht::keypoints::KEYPOINT_OBS_DIM;
+use ipso_envs::pusht::{Obstacle, Pose, PushT};
+use ipso_policy::error::PolicyError;
+use ipso_steer::controller::{Context, Controller};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Width of the PushT planning state.
+pub const PLAN_STATE_DIM: usize = 2 * KEYPOINT_OBS_DIM + 2;
+
+/// The planning state from the previous and current keypoint observations and the agent
+/// velocity.
+pub fn plan_state(prev: &[f64], now: &[f64], agent_vel: [f64; 2]) -> Vec<f64> {
+    let mut s = Vec::with_capacity(PLAN_STATE_DIM);
+    s.extend_from_slice(prev);
+    s.extend_from_slice(now);
+    s.extend_from_slice(&agent_vel);
+    s
+}
+
+/// How to run trials.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PushTRunOptions {
+    /// Observation steps To of the policy.
+    pub obs_steps: usize,
+    /// Run seed (each trial derives its own generator from it).
+    pub seed: u64,
+    /// Keep every step's scene for a GIF.
+    pub keep_scenes: bool,
+}
+
+/// One line of a PushT results file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PushTTrialRecord {
+    /// Trial index.
+    pub trial: usize,
+    /// Method name.
+    pub method: String,
+    /// Reset seed.
+    pub env_seed: u32,
+    /// The obstacle present, if any.
+    pub obstacle: Option<Obstacle>,
+    /// Coverage > 0.95 reached without touching the obstacle.
+    pub success: bool,
+    /// `obstacle` or `timeout` when not successful.
+    pub reason: Option<String>,
+    /// Environment steps taken.
+    pub steps: usize,
+    /// Controller calls.
+    pub replans: usize,
+    /// Controller calls in which the planner chose the actions.
+    pub planner_calls: usize,
+    /// Highest coverage during the trial.
+    pub max_coverage: f64,
+    /// Coverage at the end.
+    pub final_coverage: f64,
+}
+
+/// What a GIF frame needs of a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneState {
+    /// Agent position.
+    pub agent: [f64; 2],
+    /// Block pose.
+    pub block: Pose,
+    /// The action being executed.
+    pub action: Option<[f64; 2]>,
+}
+
+/// What a trial leaves besides its record.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PushTTrace {
+    /// Wall time of the trial, seconds.
+    pub wall_s: f64,
+    /// Every controller call.
+    pub replans: Vec<ReplanTime>,
+    /// Every step's scene (when kept), the reset state first.
+    pub scenes: Vec<SceneState>,
+}
+
+fn f32s(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
+/// Run one trial with `controller` (the trial's obstacle is placed in `env`).
+pub fn run_pusht_trial(
+    env: &mut PushT,
+    trial: &PushTTrial,
+    controller: &mut dyn Controller,
+    opts: &PushTRunOptions,
+) -> Result<(PushTTrialRecord, PushTTrace), PolicyError> {
+    let started = Instant::now();
+    let bad = |e: ipso_envs::pusht::PushTError| PolicyError::Config(e.to_string());
+    env.set_obstacles(trial.obstacle.into_iter().collect());
+    let obs0 = env.try_reset(trial.env_seed as u64).map_err(bad)?;
+    let mut rng = trial_rng(opts.seed ^ 0x9e57, trial.index);
+    let to = opts.obs_steps.max(1);
+    let mut history: Vec<Vec<f64>> = vec![obs0.keypoints.to_vec(); to.max(2)];
+    let mut trace = PushTTrace::default();
+    let scene = |env: &PushT, action| SceneState {
+        agent: env.agent().0,
+        block: env.block_pose(),
+        action,
+    };
+    if opts.keep_scenes {
+        trace.scenes.push(scene(env, None));
+    }
+    let (mut replans, mut planner_calls) = (0usize, 0usize);
+    let mut max_cov = obs0.coverage;
+    let mut cov = obs0.coverage;
+    let mut outcome: Option<Option<Violation>> = None;
+    while outcome.is_none() && !env.truncated() {
+        let n = history.len();
+        let flat: Vec<f32> = history[n - to..].iter().flat_map(|o| f32s(o)).collect();
+        let state = plan_state(&history[n - 2], &history[n - 1], env.agent().1);
+        let call = Instant::now();
+        let decision = controller.decide(Context {
+            obs_history: &flat,
+            plan_state: &state,
+            rng: &mut rng,
+        })?;
+        trace.replans.push(ReplanTime {
+            wall_s: call.elapsed().as_secs_f64(),
+            planned: decision.planned,
+        });
+        replans += 1;
+        planner_calls += usize::from(decision.planned);
+        for a in decision.actions.chunks_exact(2) {
+            let action = [a[0] as f64, a[1] as f64];
+            let step = env.try_step(action).map_err(bad)?;
+            cov = step.obs.coverage;
+            max_cov = max_cov.max(cov);
+            history.remove(0);
+            history.push(step.obs.keypoints.to_vec());
+            if opts.keep_scenes {
+                trace.scenes.push(scene(env, Some(action)));
+            }
+            if step.violation.is_some() {
+                outcome = Some(step.violation);
+                break;
+            }
+            if step.success {
+                outcome = Some(None);
+                break;
+            }
+            if env.truncated() {
+                break;
+            }
+        }
+    }
+    let (success, reason) = match outcome {
+        Some(None) => (true, None),
+        Some(Some(v)) => (false, Some(format!("{v:?}").to_lowercase())),
+        None => (false, Some("timeout".to_string())),
+    };
+    let record = PushTTrialRecord {
+        trial: trial.index,
+        method: controller.name().to_string(),
+        env_seed: trial.env_seed,
+        obstacle: trial.obstacle,
+        success,
+        reason,
+        steps: env.steps(),
+        replans,
+        planner_calls,
+        max_coverage: max_cov,
+        final_coverage: cov,
+    };
+    trace.wall_s = started.elapsed().as_secs_f64();
+    Ok((record, trace))
+}
+
+impl crate::results::TrialLine for PushTTrialRecord {
+    fn trial(&self) -> usize {
+        self.trial
+    }
+}
