@@ -42,6 +42,8 @@ enum Command {
 enum EvalCommand {
     /// The 2-D maze.
     Maze(cmd::eval_maze::EvalMazeArgs),
+    /// PushT with keypoint observations.
+    Pusht(cmd::eval_pusht::EvalPushTArgs),
 }
 
 /// Tasks of `ipso table`.
@@ -64,6 +66,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Collect(c) => cmd::collect::run(c),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Eval(EvalCommand::Maze(a)) => cmd::eval_maze::run(a),
+        Command::Eval(EvalCommand::Pusht(a)) => cmd::eval_pusht::run(a),
         Command::Table(TableCommand::Maze(a)) => cmd::table::run(a),
         Command::Train(a) => cmd::train::run(a),
         Command::Replay(r) => cmd::replay::run(r),

@@ -126,3 +126,21 @@ fn bad_method_settings_and_resuming_with_other_settings() {
     assert_eq!(code, 1);
     assert!(err.contains("other settings"), "{err}");
 }
+
+#[test]
+fn eval_pusht_rejects_bad_options_and_a_maze_policy() {
+    let policy = shipped_policy();
+    let base = ["eval", "pusht", "--policy", &policy, "--trials", "1"];
+    let (code, err) = ipso(&base);
+    assert_eq!(code, 1);
+    assert!(err.contains("not a keypoint PushT policy"), "{err}");
+    let (code, err) = ipso(&[&base[..], &["--env-seeds", "lucky"]].concat());
+    assert_eq!(code, 1);
+    assert!(err.contains("--env-seeds"), "{err}");
+    let (code, err) = ipso(&[&base[..], &["--obstacles", "many"]].concat());
+    assert_eq!(code, 1);
+    assert!(err.contains("--obstacles"), "{err}");
+    let (code, err) = ipso(&[&base[..], &["--jobs", "0"]].concat());
+    assert_eq!(code, 1);
+    assert!(err.contains("--jobs"), "{err}");
+}

@@ -7,6 +7,7 @@ pub mod collect;
 pub mod datasets;
 pub mod demo;
 pub mod eval_maze;
+pub mod eval_pusht;
 pub mod methods;
 pub mod replay;
 pub mod run_dir;

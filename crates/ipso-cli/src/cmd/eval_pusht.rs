@@ -1,0 +1,239 @@
+//! `ipso eval pusht`: run a method on seeded PushT trials (random resets or the reference
+//! seeds 100000 + i; optionally the protocol's obstacle); results as JSONL (resumable), timings
+//! apart, a summary with successes and mean max coverage, GIFs of the first trials.
+
+use super::eval_maze::load_policy;
+use super::run_dir::{check_same_settings, file_fingerprint};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
+use ipso_eval::maze::{TimingSummary, TrialTiming};
+use ipso_eval::pusht::{
+    EnvSeeds, PushTRunOptions, PushTTrialRecord, make_pusht_trials, run_pusht_trial, write_gif,
+};
+use ipso_eval::results::{append_jsonl, resume_jsonl};
+use ipso_policy::DiffusionPolicy;
+use ipso_steer::controller::{Controller, PolicyController};
+use rayon::prelude::*;
+use serde_json::json;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// Arguments of `ipso eval pusht`.
+#[derive(Args, Debug, Clone)]
+pub struct EvalPushTArgs {
+    /// Policy directory (a keypoint PushT policy).
+    #[arg(long, default_value = "models/pusht")]
+    pub policy: PathBuf,
+    /// Method: `policy` (more come with the PushT planning models).
+    #[arg(long, default_value = "policy")]
+    pub method: String,
+    /// Number of trials.
+    #[arg(long, default_value_t = 60)]
+    pub trials: usize,
+    /// Run seed (reset seeds, obstacles and all controller randomness derive from it).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Reset seeds: `random` (seeded by --seed) or `reference` (100000 + trial index, the
+    /// Diffusion Policy evaluation seeds).
+    #[arg(long, default_value = "random")]
+    pub env_seeds: String,
+    /// Run-time obstacles: `none` or `sampled` (one disc by the IPSO protocol).
+    #[arg(long, default_value = "none")]
+    pub obstacles: String,
+    /// Trials run at the same time (each single-threaded inside); results stay in trial order.
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// Write GIFs of the first --render-count trials into this directory.
+    #[arg(long)]
+    pub render: Option<PathBuf>,
+    /// How many trials get a GIF.
+    #[arg(long, default_value_t = 3)]
+    pub render_count: usize,
+    /// Output directory (results.jsonl, timing.jsonl, summary.json, timing.json, methods.json).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Methods `ipso eval pusht` knows.
+pub const PUSHT_METHODS: [&str; 1] = ["policy"];
+
+/// Build the controller of a PushT method.
+fn pusht_controller(method: &str, policy: &Arc<DiffusionPolicy>) -> Result<Box<dyn Controller>> {
+    match method {
+        "policy" => Ok(Box::new(PolicyController::new(policy.clone()))),
+        other => bail!(
+            "unknown PushT method `{other}` (available: {})",
+            PUSHT_METHODS.join(", ")
+        ),
+    }
+}
+
+/// Run the evaluation and print its summary.
+pub fn run(a: EvalPushTArgs) -> Result<()> {
+    let summary = evaluate(&a)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(())
+}
+
+/// Run (or resume) the evaluation; returns the summary written to `summary.json`.
+pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
+    let seeds = match a.env_seeds.as_str() {
+        "random" => EnvSeeds::Random,
+        "reference" => EnvSeeds::Reference,
+        other => bail!("--env-seeds `{other}` is not known (use `random` or `reference`)"),
+    };
+    let sampler = match a.obstacles.as_str() {
+        "none" => None,
+        "sampled" => Some(ObstacleSampler::default()),
+        other => bail!("--obstacles `{other}` is not known (use `none` or `sampled`)"),
+    };
+    if a.jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    let policy = load_policy(&a.policy)?;
+    if policy.meta.obs_dim != 20 || policy.action_dim() != 2 {
+        bail!(
+            "{} is not a keypoint PushT policy (obs_dim {}, action_dim {}; expected 20 and 2)",
+            a.policy.display(),
+            policy.meta.obs_dim,
+            policy.action_dim()
+        );
+    }
+    pusht_controller(&a.method, &policy)?;
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/eval/pusht-{}-{}-{}-s{}",
+            a.method, a.obstacles, a.env_seeds, a.seed
+        ))
+    });
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    check_same_settings(
+        &out,
+        &json!({
+            "task": "pusht",
+            "method": a.method,
+            "obstacles": a.obstacles,
+            "env_seeds": a.env_seeds,
+            "seed": a.seed,
+            "policy": a.policy.display().to_string(),
+            "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
+        }),
+    )?;
+    let results_path = out.join("results.jsonl");
+    let timing_path = out.join("timing.jsonl");
+    let mut done: Vec<PushTTrialRecord> = resume_jsonl(&results_path, |t| t < a.trials)?;
+    let finished: Vec<usize> = done.iter().map(|r| r.trial).collect();
+    let mut timings: Vec<TrialTiming> = resume_jsonl(&timing_path, |t| finished.contains(&t))?;
+    if !done.is_empty() {
+        eprintln!(
+            "resuming: {} of {} trials already done",
+            done.len(),
+            a.trials
+        );
+    }
+    let trials = make_pusht_trials(a.trials, a.seed, seeds, sampler.as_ref())?;
+    let todo: Vec<_> = trials
+        .iter()
+        .filter(|t| !finished.contains(&t.index))
+        .collect();
+    let opts = |index: usize| PushTRunOptions {
+        obs_steps: policy.meta.obs_steps,
+        seed: a.seed,
+        keep_scenes: a.render.is_some() && index < a.render_count,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.jobs)
+        .build()
+        .context("cannot start the trial threads")?;
+    for batch in todo.chunks(a.jobs) {
+        let results: Vec<Result<_>> = pool.install(|| {
+            batch
+                .par_iter()
+                .map(|trial| {
+                    let mut env = PushT::new(PushTParams::default());
+                    let mut ctrl = pusht_controller(&a.method, &policy)?;
+                    let r = run_pusht_trial(&mut env, trial, ctrl.as_mut(), &opts(trial.index))?;
+                    Ok((r, env.goal()))
+                })
+                .collect()
+        });
+        for (trial, res) in batch.iter().zip(results) {
+            let ((record, trace), goal) = res?;
+            eprintln!(
+                "trial {:3} (reset seed {}): {} after {} steps, max coverage {:.3} ({:.1} s)",
+                trial.index,
+                trial.env_seed,
+                if record.success {
+                    "success".to_string()
+                } else {
+                    record.reason.clone().unwrap_or_default()
+                },
+                record.steps,
+                record.max_coverage,
+                trace.wall_s
+            );
+            if let Some(dir) = &a.render
+                && !trace.scenes.is_empty()
+            {
+                let file = dir.join(format!("trial_{:03}.gif", trial.index));
+                let obstacles: Vec<_> = trial.obstacle.into_iter().collect();
+                write_gif(
+                    &PushTParams::default(),
+                    goal,
+                    &obstacles,
+                    &trace.scenes,
+                    &file,
+                )
+                .with_context(|| format!("cannot write {}", file.display()))?;
+            }
+            let timing = TrialTiming {
+                trial: trial.index,
+                wall_s: trace.wall_s,
+                replans: trace.replans,
+            };
+            append_jsonl(&timing_path, &timing)?;
+            append_jsonl(&results_path, &record)?;
+            timings.push(timing);
+            done.push(record);
+        }
+    }
+    done.sort_by_key(|r| r.trial);
+    let n = done.len().max(1) as f64;
+    let successes = done.iter().filter(|r| r.success).count();
+    let count = |why: &str| {
+        done.iter()
+            .filter(|r| r.reason.as_deref() == Some(why))
+            .count()
+    };
+    let summary = json!({
+        "task": "pusht",
+        "method": a.method,
+        "obstacles": a.obstacles,
+        "env_seeds": a.env_seeds,
+        "seed": a.seed,
+        "trials": done.len(),
+        "successes": successes,
+        "failures": {"obstacle": count("obstacle"), "timeout": count("timeout")},
+        "mean_max_coverage": done.iter().map(|r| r.max_coverage).sum::<f64>() / n,
+        "mean_steps": done.iter().map(|r| r.steps as f64).sum::<f64>() / n,
+        "policy": a.policy.display().to_string(),
+    });
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?,
+    )?;
+    let timing = TimingSummary::of(&timings);
+    std::fs::write(
+        out.join("timing.json"),
+        serde_json::to_string_pretty(&timing)?,
+    )?;
+    eprintln!(
+        "{successes}/{} successes, mean max coverage {:.3}; {:.1} s of trials; results in {}",
+        done.len(),
+        summary["mean_max_coverage"].as_f64().unwrap_or(0.0),
+        timing.total_s,
+        out.display()
+    );
+    Ok(summary)
+}
