@@ -1,11 +1,15 @@
 //! Classifier guidance (after Motion Planning Diffusion): during the last denoising steps, and
 //! a few extra noise-free steps at the end, push the sample down the gradient of the obstacle
-//! cost Σ_t relu(margin − sdf(x_t)) on the predicted positions. The gradient is analytic (sdf
-//! gradient chained through the maze's cumulative sum), clipped per waypoint to norm ≤ 1 in
-//! world units, and mapped into the policy's normalised space.
+//! cost Σ_t relu(margin − sdf(x_t)) on the predicted positions. The gradient is analytic,
+//! clipped per waypoint to norm ≤ 1 in world units, and mapped into the policy's normalised
+//! space. Each task says how positions follow from its actions ([`GuidanceCost`]): the maze
+//! chains the sdf gradient through the cumulative sum of displacements; PushT's actions are the
+//! agent's target positions, which the PD-controlled agent tracks closely, so the gradient is
+//! taken at the targets.
 
 use crate::controller::{Context, Controller, Decision, executed_slice};
 use ipso_envs::maze::ObstacleSet;
+use ipso_envs::pusht::Obstacle;
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use ipso_policy::schedule::randn;
@@ -94,16 +98,76 @@ pub fn collision_grad(
     out
 }
 
-/// The guided-sampling baseline on the maze.
-pub struct GuidedController {
+/// The gradient guidance follows, per task.
+pub trait GuidanceCost: Send + Sync {
+    /// Gradient of Σ_t relu(margin − sdf(p_t)) with respect to the raw actions `seq` (H, A)
+    /// from step `from`, per-waypoint clipped to norm ≤ 1.
+    fn collision_grad(&self, plan_state: &[f64], seq: &[f32], from: usize, margin: f64)
+    -> Vec<f64>;
+}
+
+impl GuidanceCost for ObstacleSet {
+    fn collision_grad(
+        &self,
+        plan_state: &[f64],
+        seq: &[f32],
+        from: usize,
+        margin: f64,
+    ) -> Vec<f64> {
+        collision_grad(self, [plan_state[0], plan_state[1]], seq, from, margin)
+    }
+}
+
+/// PushT obstacles: the agent tracks its target positions, so the cost is taken at them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TargetGuidance {
+    /// The obstacle discs.
+    pub obstacles: Vec<Obstacle>,
+    /// Agent radius (px); the margin is measured from the agent's edge.
+    pub agent_radius: f64,
+}
+
+impl GuidanceCost for TargetGuidance {
+    fn collision_grad(
+        &self,
+        _plan_state: &[f64],
+        seq: &[f32],
+        from: usize,
+        margin: f64,
+    ) -> Vec<f64> {
+        let mut out = vec![0.0f64; seq.len()];
+        for t in from..seq.len() / 2 {
+            let p = [seq[2 * t] as f64, seq[2 * t + 1] as f64];
+            for o in &self.obstacles {
+                let (dx, dy) = (p[0] - o.center[0], p[1] - o.center[1]);
+                let r = dx.hypot(dy);
+                let d = r - o.radius - self.agent_radius;
+                if d < margin && r > 1e-9 {
+                    // d relu(margin − d) / dp = −(p − c) / |p − c|: a unit vector (norm 1).
+                    out[2 * t] -= dx / r;
+                    out[2 * t + 1] -= dy / r;
+                }
+            }
+            let n = out[2 * t].hypot(out[2 * t + 1]);
+            if n > 1.0 {
+                out[2 * t] /= n;
+                out[2 * t + 1] /= n;
+            }
+        }
+        out
+    }
+}
+
+/// The guided-sampling baseline, for any task's guidance cost.
+pub struct GuidedController<G: GuidanceCost> {
     policy: Arc<DiffusionPolicy>,
-    obstacles: ObstacleSet,
+    obstacles: G,
     cfg: GuidedConfig,
 }
 
-impl GuidedController {
-    /// Guide `policy` away from `obstacles`.
-    pub fn new(policy: Arc<DiffusionPolicy>, obstacles: ObstacleSet, cfg: GuidedConfig) -> Self {
+impl<G: GuidanceCost> GuidedController<G> {
+    /// Guide `policy` away from the obstacles of `obstacles`.
+    pub fn new(policy: Arc<DiffusionPolicy>, obstacles: G, cfg: GuidedConfig) -> Self {
         Self {
             policy,
             obstacles,
@@ -111,13 +175,15 @@ impl GuidedController {
         }
     }
 
-    fn guide(&self, x: &mut [f32], pos: [f64; 2], rounds: usize) {
+    fn guide(&self, x: &mut [f32], plan_state: &[f64], rounds: usize) {
         let p = &self.policy;
         let from = p.meta.obs_steps - 1;
         for _ in 0..rounds {
             let mut raw = x.to_vec();
             p.unnormalize_actions(&mut raw);
-            let g = collision_grad(&self.obstacles, pos, &raw, from, self.cfg.margin);
+            let g = self
+                .obstacles
+                .collision_grad(plan_state, &raw, from, self.cfg.margin);
             for (j, v) in x.iter_mut().enumerate() {
                 // raw = (x - o) / s, so d/dx = (d/draw) / s.
                 let s = p.meta.action_normalizer.scale(j) as f64;
@@ -127,7 +193,7 @@ impl GuidedController {
     }
 }
 
-impl Controller for GuidedController {
+impl<G: GuidanceCost> Controller for GuidedController<G> {
     fn name(&self) -> &str {
         "guided"
     }
@@ -135,7 +201,6 @@ impl Controller for GuidedController {
     fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
         let p = &self.policy;
         let cond = p.normalize_obs(ctx.obs_history)?;
-        let pos = [ctx.plan_state[0], ctx.plan_state[1]];
         let mut x = randn(ctx.rng, p.horizon() * p.action_dim());
         let ts = p.schedule.ddim_timesteps(p.meta.schedule.ddim_steps);
         let first_guided = ((1.0 - self.cfg.guided_fraction) * ts.len() as f64).floor() as usize;
@@ -143,10 +208,14 @@ impl Controller for GuidedController {
             let eps = p.predict_noise(&x, &[t as f32], &cond);
             x = p.schedule.ddim_step(&x, &eps, t, ts.get(i + 1).copied()).0;
             if i >= first_guided {
-                self.guide(&mut x, pos, self.cfg.grad_steps);
+                self.guide(&mut x, ctx.plan_state, self.cfg.grad_steps);
             }
         }
-        self.guide(&mut x, pos, self.cfg.final_rounds * self.cfg.grad_steps);
+        self.guide(
+            &mut x,
+            ctx.plan_state,
+            self.cfg.final_rounds * self.cfg.grad_steps,
+        );
         p.unnormalize_actions(&mut x);
         Ok(Decision {
             actions: executed_slice(p, &x).to_vec(),
@@ -176,5 +245,31 @@ mod tests {
         assert!(g[..6].iter().all(|&v| v == 0.0));
         let far = collision_grad(&obstacles, [7.0, 1.0], &seq, 0, 0.3);
         assert!(far.iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn target_gradient_pushes_targets_out_of_the_disc_margin() {
+        let g = TargetGuidance {
+            obstacles: vec![Obstacle {
+                center: [100.0, 100.0],
+                radius: 20.0,
+            }],
+            agent_radius: 15.0,
+        };
+        // Targets: right of the disc (inside agent radius + margin), then far away.
+        let seq = [140.0f32, 100.0, 300.0, 300.0];
+        let grad = g.collision_grad(&[], &seq, 0, 10.0);
+        // Descending moves the first target further right: d/dx < 0, d/dy = 0; unit norm.
+        assert!(
+            (grad[0] + 1.0).abs() < 1e-12 && grad[1].abs() < 1e-12,
+            "{grad:?}"
+        );
+        assert_eq!(&grad[2..], &[0.0, 0.0]);
+        // Before `from`: nothing.
+        assert!(
+            g.collision_grad(&[], &seq, 1, 10.0)
+                .iter()
+                .all(|&v| v == 0.0)
+        );
     }
 }
