@@ -40,3 +40,58 @@ pub trait TaskCost: Send + Sync {
         rng: &mut ChaCha8Rng,
     ) -> Vec<Vec<f32>>;
 }
+
+/// Radial proposals for tasks whose actions are target positions (PushT): the radial
+/// displacement proposals of [`crate::maze::radial_proposals`], accumulated from `from`, so
+/// the targets march outward from the agent at the given speeds.
+pub fn radial_targets(
+    from: [f64; 2],
+    spec: &ProposalSpec<'_>,
+    horizon: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Vec<f32>> {
+    crate::maze::radial_proposals(
+        spec.count,
+        horizon,
+        spec.speeds,
+        spec.noise_rounds,
+        spec.noise_std,
+        rng,
+    )
+    .into_iter()
+    .map(|d| {
+        let mut p = from;
+        d.chunks_exact(2)
+            .flat_map(|s| {
+                p = [p[0] + s[0] as f64, p[1] + s[1] as f64];
+                [p[0] as f32, p[1] as f32]
+            })
+            .collect()
+    })
+    .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn radial_targets_march_outward_from_the_agent() {
+        let spec = ProposalSpec {
+            count: 8,
+            speeds: &[10.0],
+            noise_rounds: 0,
+            noise_std: 0.0,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let t = radial_targets([200.0, 300.0], &spec, 5, &mut rng);
+        assert_eq!(t.len(), 8);
+        for seq in &t {
+            for (k, p) in seq.chunks_exact(2).enumerate() {
+                let r = (p[0] as f64 - 200.0).hypot(p[1] as f64 - 300.0);
+                assert!((r - 10.0 * (k + 1) as f64).abs() < 1e-3, "step {k}: {r}");
+            }
+        }
+    }
+}
