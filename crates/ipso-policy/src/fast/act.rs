@@ -53,6 +53,16 @@ pub(crate) fn mish(x: f32) -> f32 {
     x * (n / (n + 2.0))
 }
 
+/// `(mish(x), mish'(x))`, with mish'(x) = tanh(sp) + x · sech²(sp) · σ(x), sp = softplus(x).
+#[inline(always)]
+pub(crate) fn mish_grad(x: f32) -> (f32, f32) {
+    let e = exp(x.min(20.0));
+    let n = e * (e + 2.0);
+    let th = n / (n + 2.0);
+    let sig = e / (1.0 + e);
+    (x * th, th + x * (1.0 - th * th) * sig)
+}
+
 #[inline(always)]
 fn mish_slice_impl(v: &mut [f32]) {
     for x in v.iter_mut() {
@@ -106,6 +116,14 @@ mod tests {
             );
         }
         assert_eq!(mish(100.0), 100.0);
+        for i in -3000..3000 {
+            let x = i as f64 * 0.01;
+            let f = |x: f64| x * (x.exp().ln_1p()).tanh();
+            let want = (f(x + 1e-4) - f(x - 1e-4)) / 2e-4;
+            let (m, d) = mish_grad(x as f32);
+            assert!((m - mish(x as f32)).abs() <= 1e-6 * (1.0 + m.abs()));
+            assert!((d as f64 - want).abs() <= 1e-5, "x {x}: {d} vs {want}");
+        }
         assert!(mish(-100.0).abs() < 1e-30);
     }
 }

@@ -78,18 +78,32 @@ impl Conv {
         let split = rows.split;
         let t_out = self.t_out(t_in);
         let c_out = self.c_out();
-        let rows_per_sample = t_out / self.out_per_row;
         y.resize(padded_len(nb, t_out, c_out), 0.0);
-        rows.a.clear();
-        rows.c.clear();
-        for b in 0..nb {
-            for s in 0..rows_per_sample {
-                let a_row = b * (t_in + 2 * PAD) + self.stride * s + PAD - self.pad;
-                rows.a.push(a_row * self.c_in);
-                rows.c.push(interior(b, t_out, c_out) + s * self.lin.n());
-            }
-        }
+        self.offsets(nb, t_in, &mut rows.a, &mut rows.c);
         self.lin.run(x, &rows.a, y, &rows.c, split);
         zero_pads(y, nb, t_out, c_out);
     }
+
+    /// GEMM row offsets of `conv(x)` for `nb` samples of length `t_in`: where each row of A
+    /// starts in the padded input (`a`) and where each output row starts (`c`).
+    pub(crate) fn offsets(&self, nb: usize, t_in: usize, a: &mut Vec<usize>, c: &mut Vec<usize>) {
+        let t_out = self.t_out(t_in);
+        let c_out = self.c_out();
+        let rows_per_sample = t_out / self.out_per_row;
+        a.clear();
+        c.clear();
+        for b in 0..nb {
+            for s in 0..rows_per_sample {
+                let a_row = b * (t_in + 2 * PAD) + self.stride * s + PAD - self.pad;
+                a.push(a_row * self.c_in);
+                c.push(interior(b, t_out, c_out) + s * self.lin.n());
+            }
+        }
+    }
 }
+
+/// ConvTranspose1d(C, C, 4, 2, 1) as a 3-tap convolution: the torch kernel tap used by GEMM tap
+/// `j` for the even output position 2t (`EVEN[j]`) and the odd one 2t + 1 (`ODD[j]`).
+pub(crate) const EVEN: [Option<usize>; 3] = [Some(3), Some(1), None];
+/// See [`EVEN`].
+pub(crate) const ODD: [Option<usize>; 3] = [None, Some(2), Some(0)];

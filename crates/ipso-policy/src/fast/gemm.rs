@@ -6,6 +6,8 @@
 //! free (rows of neighbouring positions overlap in memory). W is packed once, at load time, into
 //! panels of 16 output columns.
 
+use std::sync::OnceLock;
+
 use super::kernel::{self, Init, MR, NR};
 
 /// Cache blocking over K (a 16-wide weight panel of `KC` rows is 16 KiB, L1-resident).
@@ -29,6 +31,8 @@ pub(crate) struct PackedLinear {
     panels: Vec<Lane>,
     /// The bias, zero-padded to whole panels.
     bias: Vec<Lane>,
+    /// `Wᵀ` packed the same way (zero bias), built on first use by the backward pass.
+    t: OnceLock<Box<PackedLinear>>,
 }
 
 impl PackedLinear {
@@ -56,7 +60,30 @@ impl PackedLinear {
             n,
             panels,
             bias: b,
+            t: OnceLock::new(),
         }
+    }
+
+    /// Input width K.
+    pub(crate) fn k(&self) -> usize {
+        self.k
+    }
+
+    /// The weight `W[p][j]`.
+    pub(crate) fn get(&self, p: usize, j: usize) -> f32 {
+        self.panels[(j / NR) * self.k + p].0[j % NR]
+    }
+
+    /// `Wᵀ` (N, K) with zero bias, packed once on first call and kept.
+    pub(crate) fn transposed(&self) -> &PackedLinear {
+        self.t.get_or_init(|| {
+            Box::new(PackedLinear::new(
+                self.n,
+                self.k,
+                |p, j| self.get(j, p),
+                &vec![0.0; self.k],
+            ))
+        })
     }
 
     /// Output width N.
@@ -77,6 +104,30 @@ impl PackedLinear {
         c_offs: &[usize],
         split: bool,
     ) {
+        self.run_impl(a, a_offs, c, c_offs, split, false)
+    }
+
+    /// As [`PackedLinear::run`] but `c[c_offs[i] .. + N] += a[a_offs[i] .. + K] · W` (no bias).
+    pub(crate) fn run_accumulate(
+        &self,
+        a: &[f32],
+        a_offs: &[usize],
+        c: &mut [f32],
+        c_offs: &[usize],
+        split: bool,
+    ) {
+        self.run_impl(a, a_offs, c, c_offs, split, true)
+    }
+
+    fn run_impl(
+        &self,
+        a: &[f32],
+        a_offs: &[usize],
+        c: &mut [f32],
+        c_offs: &[usize],
+        split: bool,
+        acc: bool,
+    ) {
         let m = a_offs.len();
         assert_eq!(m, c_offs.len(), "row tables differ in length");
         assert!(
@@ -91,6 +142,9 @@ impl PackedLinear {
             return;
         }
         if self.k == 0 {
+            if acc {
+                return;
+            }
             for &o in c_offs {
                 for j in 0..self.n {
                     c[o + j] = self.bias[j / NR].0[j % NR];
@@ -106,16 +160,16 @@ impl PackedLinear {
             // disjoint column ranges (panels [0, half) and [half, np)) of the same rows, and
             // nothing else touches `c` until both return.
             rayon::join(
-                || unsafe { self.panels_range(0..half, a, a_offs, out, c_offs) },
-                || unsafe { self.panels_range(half..np, a, a_offs, out, c_offs) },
+                || unsafe { self.panels_range(0..half, a, a_offs, out, c_offs, acc) },
+                || unsafe { self.panels_range(half..np, a, a_offs, out, c_offs, acc) },
             );
         } else {
             // SAFETY: as above, one task owning all columns.
-            unsafe { self.panels_range(0..np, a, a_offs, out, c_offs) };
+            unsafe { self.panels_range(0..np, a, a_offs, out, c_offs, acc) };
         }
     }
 
-    /// The product for weight panels `panels` (columns `16·panels`).
+    /// The product for weight panels `panels` (columns `16·panels`); with `acc`, added to C.
     ///
     /// # Safety
     /// Every `a_offs[i] + K <= a.len()` and `c_offs[i] + N` is within the buffer `out` points
@@ -127,6 +181,7 @@ impl PackedLinear {
         a_offs: &[usize],
         out: OutPtr,
         c_offs: &[usize],
+        acc: bool,
     ) {
         let m = a_offs.len();
         let kern = kernel::select();
@@ -139,7 +194,7 @@ impl PackedLinear {
                 let mc = MC.min(m - ic);
                 for jp in panels.clone() {
                     let b = self.panels[jp * self.k + pc].0.as_ptr();
-                    let init = if pc == 0 {
+                    let init = if pc == 0 && !acc {
                         Init::Bias(self.bias[jp].0.as_ptr())
                     } else {
                         Init::Accumulate

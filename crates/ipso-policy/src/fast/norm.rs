@@ -4,7 +4,7 @@
 use super::act::{avx2, mish};
 
 /// GroupNorm epsilon (PyTorch's default).
-const EPS: f64 = 1e-5;
+pub(crate) const EPS: f64 = 1e-5;
 
 /// What follows the Mish of a [`GroupNormMish`] pass.
 #[derive(Clone, Copy)]
@@ -19,9 +19,9 @@ pub(crate) enum After<'a> {
 
 /// GroupNorm(groups, C) with affine parameters, followed by Mish.
 pub(crate) struct GroupNormMish {
-    groups: usize,
-    gamma: Vec<f32>,
-    beta: Vec<f32>,
+    pub(crate) groups: usize,
+    pub(crate) gamma: Vec<f32>,
+    pub(crate) beta: Vec<f32>,
 }
 
 impl GroupNormMish {

@@ -102,6 +102,35 @@ impl FastUnet {
         Self::build(cfg, LEROBOT_PREFIX, &mut source)
     }
 
+    /// Build from parameter values in burn's visit order and layout
+    /// (`ipso_policy::train::param_values` of a `ConditionalUnet1d` for `cfg`): the order of
+    /// [`FastUnet::tensor_shapes`], with Linear weights stored (in, out) instead of (out, in).
+    pub fn from_param_values(cfg: &UnetConfig, params: &[Vec<f32>]) -> Result<Self, FastError> {
+        let mut next = 0usize;
+        let mut source = |name: &str, shape: &[usize]| {
+            let Some(values) = params.get(next) else {
+                return Ok(None);
+            };
+            next += 1;
+            let data = if is_linear_weight(name) && values.len() == shape[0] * shape[1] {
+                // burn (in, out) → torch (out, in).
+                let (o, i) = (shape[0], shape[1]);
+                (0..o * i).map(|q| values[(q % i) * o + q / i]).collect()
+            } else {
+                values.clone()
+            };
+            Ok(Some((shape.to_vec(), data)))
+        };
+        let net = Self::build(cfg, LEROBOT_PREFIX, &mut source)?;
+        if next != params.len() {
+            return Err(FastError::Config(format!(
+                "{} parameter tensors given, the network has {next}",
+                params.len()
+            )));
+        }
+        Ok(net)
+    }
+
     /// Names (with [`LEROBOT_PREFIX`]) and shapes of every tensor the network for `cfg` reads.
     pub fn tensor_shapes(cfg: &UnetConfig) -> Result<Vec<(String, Vec<usize>)>, FastError> {
         let mut seen = Vec::new();
@@ -292,4 +321,15 @@ fn res_block(
         film_offset,
         c_out,
     })
+}
+
+/// Whether tensor `name` is a Linear weight (stored (in, out) by burn, (out, in) by torch).
+fn is_linear_weight(name: &str) -> bool {
+    [
+        "diffusion_step_encoder.1.weight",
+        "diffusion_step_encoder.3.weight",
+        "cond_encoder.1.weight",
+    ]
+    .iter()
+    .any(|s| name.ends_with(s))
 }

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use super::FastError;
-use super::conv::Conv;
+use super::conv::{Conv, EVEN, ODD};
 use super::gemm::PackedLinear;
 use super::norm::GroupNormMish;
 
@@ -113,8 +113,6 @@ impl<'a> Loader<'a> {
         let w = self.tensor(&format!("{name}.weight"), &[c, c, 4])?;
         let b = self.tensor(&format!("{name}.bias"), &[c])?;
         // Output 2t gets x[t-1]·w[..3] + x[t]·w[..1]; output 2t+1 gets x[t]·w[..2] + x[t+1]·w[..0].
-        const EVEN: [Option<usize>; 3] = [Some(3), Some(1), None];
-        const ODD: [Option<usize>; 3] = [None, Some(2), Some(0)];
         let weight = |p: usize, col: usize| {
             let (tap, ci) = (p / c, p % c);
             let (odd, co) = (col / c, col % c);
