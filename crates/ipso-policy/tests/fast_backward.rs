@@ -200,3 +200,45 @@ fn the_comparison_rejects_a_wrong_gradient() {
         assert!(excess(w, &w[1..]) > 1.0, "a short tensor is caught");
     }
 }
+
+/// Timing of `loss_and_grads` on the small bench network at B = 256 and the maze network at
+/// B = 64 (for profiling):
+/// `cargo test --release -p ipso-policy --test fast_backward step_rate -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn step_rate() {
+    let small = UnetConfig {
+        action_dim: 2,
+        horizon: 16,
+        cond_dim: 40,
+        down_dims: vec![64, 128, 256],
+        kernel_size: 5,
+        n_groups: 8,
+        step_embed_dim: 128,
+    };
+    let maze = UnetConfig {
+        action_dim: 2,
+        horizon: 32,
+        cond_dim: 8,
+        down_dims: vec![32, 64, 128],
+        kernel_size: 5,
+        n_groups: 8,
+        step_embed_dim: 64,
+    };
+    for (cfg, n) in [(small, 256), (maze, 64)] {
+        let values = weights(&cfg, 0);
+        let b = batch(&cfg, n, 0);
+        for _ in 0..5 {
+            let s = std::time::Instant::now();
+            let fast = FastUnet::from_param_values(&cfg, &values).unwrap();
+            let packed = s.elapsed().as_secs_f64() * 1e3;
+            let r = fast.loss_and_grads(&b.x, &b.t, &b.cond, &b.noise).unwrap();
+            std::hint::black_box(r);
+            let total = s.elapsed().as_secs_f64() * 1e3;
+            println!(
+                "{:?} B={n}: step {total:.1} ms (packing {packed:.1} ms)",
+                cfg.down_dims
+            );
+        }
+    }
+}

@@ -134,3 +134,28 @@ fn learns_both_modes_of_a_bimodal_task() {
     assert!(middle <= 10, "{middle} samples between the modes");
     let _ = std::fs::remove_dir_all(&tmp);
 }
+
+#[test]
+fn fast_and_burn_backends_take_the_same_steps() {
+    let data = bimodal(20, 0);
+    let mut cfg = small_config(6);
+    cfg.network.down_dims = vec![8, 16];
+    cfg.network.step_embed_dim = 8;
+    let mut losses = Vec::new();
+    for backend in ["fast", "burn"] {
+        cfg.backend = backend.into();
+        let mut t = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+        let l: Vec<f32> = (0..6).map(|_| t.train_step().unwrap()).collect();
+        losses.push((l, t.val_loss().unwrap()));
+    }
+    let ((fast, vf), (burn, vb)) = (&losses[0], &losses[1]);
+    println!("fast {fast:?} val {vf}\nburn {burn:?} val {vb}");
+    for (a, b) in fast.iter().zip(burn).chain([(vf, vb)]) {
+        assert!((a - b).abs() <= 1e-3 * b.abs().max(1e-3), "{a} vs {b}");
+    }
+    cfg.backend = "gpu".into();
+    let Err(e) = Trainer::new(cfg, &data, serde_json::Value::Null) else {
+        panic!("an unknown backend is refused");
+    };
+    assert!(e.to_string().contains("backend must be"), "{e}");
+}

@@ -1,6 +1,7 @@
 //! `ipso bench policy`: U-Net forward (burn reference path and fast path) at several batch
-//! sizes, DDIM-10 sampling at B = 1, and one burn training step (forward, backward, AdamW),
-//! medians over repeated runs, printed and written as JSON. Nothing is asserted on time.
+//! sizes, DDIM-10 sampling at B = 1, and one training step (forward, backward, AdamW + EMA) with
+//! burn autodiff and with the fast hand-written backward pass, medians over repeated runs,
+//! printed and written as JSON. Nothing is asserted on time.
 
 use anyhow::{Context, Result};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -8,6 +9,7 @@ use clap::Args;
 use ipso_data::normalizer::MinMaxNormalizer;
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::config::UnetConfig;
+use ipso_policy::fast::FastUnet;
 use ipso_policy::policy::PolicyMeta;
 use ipso_policy::schedule::{ScheduleConfig, randn};
 use ipso_policy::train::{OptimConfig, OptimState, param_values, update_params};
@@ -106,6 +108,45 @@ fn train_step_ms(cfg: &UnetConfig, batch: usize, repeats: usize) -> f64 {
     })
 }
 
+/// Median (total, of which repacking the weights) ms of one fast training step: FastUnet from
+/// the current parameters, `loss_and_grads`, AdamW + EMA.
+fn fast_train_step_ms(cfg: &UnetConfig, batch: usize, repeats: usize) -> Result<(f64, f64)> {
+    let model = reset_parameters(ConditionalUnet1d::new(cfg, &Device::flex()), 0);
+    let mut params = param_values(&model);
+    let mut state = OptimState::new(&params);
+    let optim = OptimConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let per = cfg.horizon * cfg.action_dim;
+    let x = randn(&mut rng, batch * per);
+    let eps = randn(&mut rng, batch * per);
+    let c = randn(&mut rng, batch * cfg.cond_dim);
+    let t: Vec<f32> = (0..batch).map(|i| (i % 100) as f32).collect();
+    let mut pack = Vec::new();
+    let mut failed = None;
+    let total = median_ms(repeats, || {
+        let s = Instant::now();
+        let net = match FastUnet::from_param_values(cfg, &params) {
+            Ok(n) => n,
+            Err(e) => return failed = Some(e),
+        };
+        pack.push(s.elapsed().as_secs_f64() * 1e3);
+        let grads = match net.loss_and_grads(&x, &t, &c, &eps) {
+            Ok((_, g)) => g,
+            Err(e) => return failed = Some(e),
+        };
+        for (i, (p, g)) in params.iter_mut().zip(&grads).enumerate() {
+            state.adamw(&optim, i, 1e-4, p, g);
+            state.ema_update(i, 0.99, p);
+        }
+        state.step += 1;
+    });
+    if let Some(e) = failed {
+        return Err(e.into());
+    }
+    pack.sort_by(f64::total_cmp);
+    Ok((total, pack[pack.len() / 2]))
+}
+
 /// Run the policy benchmark.
 pub fn run(a: BenchPolicyArgs) -> Result<()> {
     let text = std::fs::read_to_string(&a.config)
@@ -152,8 +193,15 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
     );
     let train = train_step_ms(&cfg, a.train_batch, a.repeats.min(5));
     eprintln!(
-        "training step B={}: {train:.1} ms (burn autodiff + AdamW)",
+        "training step B={}: burn {train:.1} ms (autodiff + AdamW + EMA)",
         a.train_batch
+    );
+    let (fast_train, pack) = fast_train_step_ms(&cfg, a.train_batch, a.repeats)?;
+    eprintln!(
+        "training step B={}: fast {fast_train:.1} ms (of which {pack:.1} ms packing weights), \
+         burn/fast {:.2}x",
+        a.train_batch,
+        train / fast_train
     );
     let report = json!({
         "config": cfg,
@@ -162,7 +210,14 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
         "repeats": a.repeats,
         "forward": forward,
         "ddim10_b1_ms": ddim,
-        "train_step": {"batch": a.train_batch, "ms": train},
+        "train_step": {
+            "batch": a.train_batch,
+            "ms": train,
+            "burn_ms": train,
+            "fast_ms": fast_train,
+            "fast_pack_ms": pack,
+            "burn_over_fast": train / fast_train,
+        },
     });
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;

@@ -14,28 +14,50 @@ pub(crate) fn stats_len(gn: &GroupNormMish) -> usize {
 
 /// Group means and reciprocal standard deviations of one sample `x` (T rows of C) into `st`.
 pub(crate) fn stats(gn: &GroupNormMish, x: &[f32], st: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        // SAFETY: AVX2 and FMA are present (checked just above).
+        unsafe { stats_avx2(gn, x, st) };
+        return;
+    }
+    stats_impl(gn, x, st)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn stats_avx2(gn: &GroupNormMish, x: &[f32], st: &mut [f32]) {
+    stats_impl(gn, x, st)
+}
+
+#[inline(always)]
+fn stats_impl(gn: &GroupNormMish, x: &[f32], st: &mut [f32]) {
     let c = gn.gamma.len();
     let g = gn.groups;
     let cg = c / g;
     let count = (x.len() / c * cg) as f64;
     let (mean, rstd) = st[..2 * g].split_at_mut(g);
-    let mut sum = vec![0.0f64; g];
+    // Per-channel f32 sums (vectorised over channels), then f64 per group.
+    let mut sum = vec![0.0f32; c];
     for row in x.chunks_exact(c) {
-        for (i, &v) in row.iter().enumerate() {
-            sum[i / cg] += v as f64;
+        for (s, &v) in sum.iter_mut().zip(row) {
+            *s += v;
         }
     }
-    for (m, s) in mean.iter_mut().zip(&sum) {
+    let mut mc = vec![0.0f32; c];
+    for (gi, m) in mean.iter_mut().enumerate() {
+        let s: f64 = sum[gi * cg..(gi + 1) * cg].iter().map(|&v| v as f64).sum();
         *m = (s / count) as f32;
+        mc[gi * cg..(gi + 1) * cg].fill(*m);
     }
-    let mut sq = vec![0.0f64; g];
+    sum.fill(0.0);
     for row in x.chunks_exact(c) {
-        for (i, &v) in row.iter().enumerate() {
-            let d = (v - mean[i / cg]) as f64;
-            sq[i / cg] += d * d;
+        for ((q, &v), &m) in sum.iter_mut().zip(row).zip(&mc) {
+            let d = v - m;
+            *q += d * d;
         }
     }
-    for (r, q) in rstd.iter_mut().zip(&sq) {
+    for (gi, r) in rstd.iter_mut().enumerate() {
+        let q: f64 = sum[gi * cg..(gi + 1) * cg].iter().map(|&v| v as f64).sum();
         *r = (1.0 / (q / count + EPS).sqrt()) as f32;
     }
 }
@@ -162,32 +184,62 @@ fn backward_impl(
         mean[ch] = st[ch / cg];
         rstd[ch] = st[groups + ch / cg];
     }
-    let ones = vec![1.0f32; c];
-    let (scale, mut dfilm) = match g.film {
-        Some((s, d)) => (s, Some(d)),
-        None => (&ones[..], None),
-    };
-    for ((xr, dyr), dxr) in x
-        .chunks_exact(c)
-        .zip(dy.chunks_exact(c))
-        .zip(dx.chunks_exact_mut(c))
-    {
-        for ch in 0..c {
-            let xh = (xr[ch] - mean[ch]) * rstd[ch];
-            let u = gn.gamma[ch] * xh + gn.beta[ch];
-            let (m, dm) = mish_grad(u);
-            let d = dyr[ch];
-            if let Some(df) = dfilm.as_deref_mut() {
-                df[ch] += d * m;
-                df[c + ch] += d;
+    let gamma = &gn.gamma[..c];
+    let beta = &gn.beta[..c];
+    let rows = x.chunks_exact(c).zip(dy.chunks_exact(c));
+    match g.film {
+        Some((scale, df)) => {
+            let (dscale, dshift) = df[..2 * c].split_at_mut(c);
+            for ((xr, dyr), dxr) in rows.zip(dx.chunks_exact_mut(c)) {
+                let it = xr
+                    .iter()
+                    .zip(dyr)
+                    .zip(dxr.iter_mut())
+                    .zip(mean.iter().zip(&*rstd));
+                let it = it.zip(gamma.iter().zip(beta)).zip(scale);
+                let it = it.zip(dscale.iter_mut().zip(dshift.iter_mut()));
+                let it = it.zip(g.gamma.iter_mut().zip(g.beta.iter_mut()));
+                let it = it.zip(s1.iter_mut().zip(s2.iter_mut()));
+                for (
+                    (((((((&x, &d), dx), (&m, &r)), (&ga, &be)), &sc), (ds, dsh)), (dg, db)),
+                    (a1, a2),
+                ) in it
+                {
+                    let xh = (x - m) * r;
+                    let (mi, dm) = mish_grad(ga * xh + be);
+                    *ds += d * mi;
+                    *dsh += d;
+                    let du = d * sc * dm;
+                    *dg += du * xh;
+                    *db += du;
+                    let dxh = du * ga;
+                    *a1 += dxh;
+                    *a2 += dxh * xh;
+                    *dx = dxh;
+                }
             }
-            let du = d * scale[ch] * dm;
-            g.gamma[ch] += du * xh;
-            g.beta[ch] += du;
-            let dxh = du * gn.gamma[ch];
-            s1[ch] += dxh;
-            s2[ch] += dxh * xh;
-            dxr[ch] = dxh;
+        }
+        None => {
+            for ((xr, dyr), dxr) in rows.zip(dx.chunks_exact_mut(c)) {
+                let it = xr
+                    .iter()
+                    .zip(dyr)
+                    .zip(dxr.iter_mut())
+                    .zip(mean.iter().zip(&*rstd));
+                let it = it.zip(gamma.iter().zip(beta));
+                let it = it.zip(g.gamma.iter_mut().zip(g.beta.iter_mut()));
+                let it = it.zip(s1.iter_mut().zip(s2.iter_mut()));
+                for ((((((&x, &d), dx), (&m, &r)), (&ga, &be)), (dg, db)), (a1, a2)) in it {
+                    let xh = (x - m) * r;
+                    let du = d * mish_grad(ga * xh + be).1;
+                    *dg += du * xh;
+                    *db += du;
+                    let dxh = du * ga;
+                    *a1 += dxh;
+                    *a2 += dxh * xh;
+                    *dx = dxh;
+                }
+            }
         }
     }
     // Group sums, divided by the group's element count.
@@ -200,9 +252,10 @@ fn backward_impl(
         s2[r].fill(b);
     }
     for (xr, dxr) in x.chunks_exact(c).zip(dx.chunks_exact_mut(c)) {
-        for ch in 0..c {
-            let xh = (xr[ch] - mean[ch]) * rstd[ch];
-            dxr[ch] = rstd[ch] * (dxr[ch] - s1[ch] - xh * s2[ch]);
+        let it = xr.iter().zip(dxr.iter_mut()).zip(mean.iter().zip(&*rstd));
+        for (((&x, dx), (&m, &r)), (&a, &b)) in it.zip(s1.iter().zip(&*s2)) {
+            let xh = (x - m) * r;
+            *dx = r * (*dx - a - xh * b);
         }
     }
 }

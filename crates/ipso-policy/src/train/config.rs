@@ -5,6 +5,11 @@ use crate::config::UnetConfig;
 use crate::schedule::ScheduleConfig;
 use serde::{Deserialize, Serialize};
 
+/// [`TrainConfig::backend`] value for the hand-written backward pass.
+pub const BACKEND_FAST: &str = "fast";
+/// [`TrainConfig::backend`] value for burn autodiff.
+pub const BACKEND_BURN: &str = "burn";
+
 /// Network size; action and condition widths come from the data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -60,6 +65,10 @@ pub struct TrainConfig {
     pub val_windows: usize,
     /// Write a resumable checkpoint every this many steps (0: only at the end).
     pub checkpoint_every: usize,
+    /// How gradients are computed: `"fast"` (default; the hand-written backward pass of
+    /// `fast::FastUnet::loss_and_grads`, several times quicker) or `"burn"` (burn autodiff on
+    /// the flex backend, the reference). Both feed the same AdamW and EMA.
+    pub backend: String,
 }
 
 impl Default for TrainConfig {
@@ -78,6 +87,7 @@ impl Default for TrainConfig {
             val_every: 500,
             val_windows: 512,
             checkpoint_every: 1000,
+            backend: BACKEND_FAST.into(),
         }
     }
 }
@@ -111,6 +121,12 @@ impl TrainConfig {
             return Err(format!(
                 "action_steps {} must be in 1..=horizon ({})",
                 self.action_steps, self.horizon
+            ));
+        }
+        if self.backend != BACKEND_FAST && self.backend != BACKEND_BURN {
+            return Err(format!(
+                "backend must be \"{BACKEND_FAST}\" or \"{BACKEND_BURN}\", got {:?}",
+                self.backend
             ));
         }
         if !(self.optim.lr > 0.0 && self.optim.lr.is_finite()) {

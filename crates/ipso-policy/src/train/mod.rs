@@ -6,7 +6,7 @@ mod params;
 mod run;
 mod trainer;
 
-pub use config::{NetworkConfig, TrainConfig};
+pub use config::{BACKEND_BURN, BACKEND_FAST, NetworkConfig, TrainConfig};
 pub use optimizer::{OptimConfig, OptimState};
 pub use params::{param_shapes, param_values, set_params, update_params};
 pub use run::{RunOptions, TrainReport, checkpoint_dir, policy_dir, run_training};

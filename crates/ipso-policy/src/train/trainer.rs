@@ -1,13 +1,18 @@
 //! The training loop: seeded batches of noised windows, the noise-prediction MSE, AdamW,
 //! EMA, validation loss, resumable checkpoints.
 //!
+//! Gradients come from the hand-written backward pass of [`FastUnet`] (`backend = "fast"`) or
+//! from burn autodiff (`"burn"`); either way the raw parameters live in one flat list in burn's
+//! visit order, which AdamW and the EMA update.
+//!
 //! Every random draw of step k comes from a generator seeded with (seed, k), so a run resumed
 //! from a checkpoint at step k continues exactly as an uninterrupted run would.
 
-use super::config::TrainConfig;
+use super::config::{BACKEND_FAST, TrainConfig};
 use super::optimizer::OptimState;
 use super::params::{param_shapes, param_values, set_params, update_params};
 use crate::error::{PolicyError, Result, check_finite, io_err};
+use crate::fast::FastUnet;
 use crate::policy::{DiffusionPolicy, PolicyMeta, save_policy_dir};
 use crate::schedule::{NoiseSchedule, randn};
 use crate::tensors::{ShapedData, read_tensor_file, write_tensor_file};
@@ -48,7 +53,11 @@ pub struct Trainer<'a> {
     schedule: NoiseSchedule,
     train: WindowDataset<'a>,
     val: Option<(WindowDataset<'a>, Vec<usize>)>,
+    /// The burn module: current weights with the burn backend, a shape template with the
+    /// fast one.
     model: ConditionalUnet1d,
+    /// Current raw (non-EMA) parameters, burn visit order and layout.
+    params: Vec<Vec<f32>>,
     state: OptimState,
     device: Device,
 }
@@ -100,7 +109,8 @@ impl<'a> Trainer<'a> {
         meta.validate()?;
         let device = Device::flex().autodiff();
         let model = reset_parameters(ConditionalUnet1d::new(&unet_cfg, &device), cfg.seed);
-        let state = OptimState::new(&param_values(&model));
+        let params = param_values(&model);
+        let state = OptimState::new(&params);
         Ok(Self {
             cfg,
             meta,
@@ -108,6 +118,7 @@ impl<'a> Trainer<'a> {
             train,
             val,
             model,
+            params,
             state,
             device,
         })
@@ -130,7 +141,11 @@ impl<'a> Trainer<'a> {
 
     /// Current raw (non-EMA) parameters in visit order.
     pub fn raw_params(&self) -> Vec<Vec<f32>> {
-        param_values(&self.model)
+        self.params.clone()
+    }
+
+    fn fast_backend(&self) -> bool {
+        self.cfg.backend == BACKEND_FAST
     }
 
     fn make_batch(&self, ds: &WindowDataset<'_>, picks: &[usize], rng: &mut ChaCha8Rng) -> Batch {
@@ -157,13 +172,18 @@ impl<'a> Trainer<'a> {
         }
     }
 
-    fn loss(&self, model: &ConditionalUnet1d, b: &Batch) -> Result<Tensor<1>> {
+    fn check_batch(b: &Batch) -> Result<()> {
         for (what, v) in [
             ("training batch (actions)", &b.noisy),
             ("training batch (observations)", &b.cond),
         ] {
             check_finite(what, v)?;
         }
+        Ok(())
+    }
+
+    fn loss(&self, model: &ConditionalUnet1d, b: &Batch) -> Result<Tensor<1>> {
+        Self::check_batch(b)?;
         let n = b.timesteps.len();
         let (h, a) = (self.meta.unet.horizon, self.meta.unet.action_dim);
         let x = Tensor::<3>::from_data(TensorData::new(b.noisy.clone(), [n, h, a]), &self.device);
@@ -176,6 +196,18 @@ impl<'a> Trainer<'a> {
         Ok((diff.clone() * diff).mean())
     }
 
+    /// Mean squared noise-prediction error of `net` on `b` (the fast forward pass).
+    fn fast_loss(net: &FastUnet, b: &Batch) -> Result<f32> {
+        Self::check_batch(b)?;
+        let pred = net.forward(&b.noisy, &b.timesteps, &b.cond)?;
+        let sum: f64 = pred
+            .iter()
+            .zip(&b.noise)
+            .map(|(&p, &e)| ((p - e) as f64).powi(2))
+            .sum();
+        Ok((sum / pred.len().max(1) as f64) as f32)
+    }
+
     /// One optimisation step; returns the batch loss.
     pub fn train_step(&mut self) -> Result<f32> {
         let step = self.state.step;
@@ -185,21 +217,38 @@ impl<'a> Trainer<'a> {
             .map(|_| rng.random_range(0..self.train.len()))
             .collect();
         let batch = self.make_batch(&self.train, &picks, &mut rng);
-        let loss = self.loss(&self.model, &batch)?;
-        let value: f32 = loss.to_data().try_to_vec::<f32>().expect("f32 loss")[0];
-        if !value.is_finite() {
-            return Err(PolicyError::NonFinite(format!(
-                "training loss at step {step} ({value})"
-            )));
-        }
-        let grads = loss.backward();
         let lr = self.cfg.optim.lr_at(step, self.cfg.steps);
         let decay = self.cfg.optim.ema_decay(step);
         let optim = self.cfg.optim.clone();
-        let state = &mut self.state;
+        let non_finite =
+            |value: f32| PolicyError::NonFinite(format!("training loss at step {step} ({value})"));
+        if self.fast_backend() {
+            Self::check_batch(&batch)?;
+            let net = FastUnet::from_param_values(&self.meta.unet, &self.params)?;
+            let (value, grads) =
+                net.loss_and_grads(&batch.noisy, &batch.timesteps, &batch.cond, &batch.noise)?;
+            if !value.is_finite() {
+                return Err(non_finite(value));
+            }
+            let state = &mut self.state;
+            for (i, (p, g)) in self.params.iter_mut().zip(&grads).enumerate() {
+                state.adamw(&optim, i, lr, p, g);
+                state.ema_update(i, decay, p);
+            }
+            self.state.step += 1;
+            return Ok(value);
+        }
+        let loss = self.loss(&self.model, &batch)?;
+        let value: f32 = loss.to_data().try_to_vec::<f32>().expect("f32 loss")[0];
+        if !value.is_finite() {
+            return Err(non_finite(value));
+        }
+        let grads = loss.backward();
+        let (state, params) = (&mut self.state, &mut self.params);
         self.model = update_params(self.model.clone(), &grads, |i, p, g| {
             state.adamw(&optim, i, lr, p, g);
             state.ema_update(i, decay, p);
+            params[i].copy_from_slice(p);
         });
         self.state.step += 1;
         Ok(value)
@@ -208,13 +257,24 @@ impl<'a> Trainer<'a> {
     /// Mean noise-prediction loss of the EMA weights on the fixed validation windows.
     pub fn val_loss(&self) -> Option<f32> {
         let (ds, picks) = self.val.as_ref()?;
-        let model = set_params(self.model.clone(), &self.state.ema);
+        let fast = self.fast_backend();
+        let net = match fast {
+            true => Some(FastUnet::from_param_values(&self.meta.unet, &self.state.ema).ok()?),
+            false => None,
+        };
+        let model = (!fast).then(|| set_params(self.model.clone(), &self.state.ema));
         let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
         let (mut total, mut count) = (0.0f64, 0usize);
         for chunk in picks.chunks(self.cfg.batch_size.max(1)) {
             let b = self.make_batch(ds, chunk, &mut rng);
-            let l = self.loss(&model, &b).ok()?;
-            let v = l.to_data().try_to_vec::<f32>().ok()?[0] as f64;
+            let v = match (&net, &model) {
+                (Some(net), _) => Self::fast_loss(net, &b).ok()? as f64,
+                (None, Some(model)) => {
+                    let l = self.loss(model, &b).ok()?;
+                    l.to_data().try_to_vec::<f32>().ok()?[0] as f64
+                }
+                (None, None) => return None,
+            };
             total += v * chunk.len() as f64;
             count += chunk.len();
         }
@@ -243,10 +303,10 @@ impl<'a> Trainer<'a> {
         let policy = self.ema_policy()?;
         save_policy_dir(&tmp, &policy.meta, &policy.unet)?;
         let shapes = param_shapes(&self.model);
-        let raw = param_values(&self.model);
+        let raw = &self.params;
         let mut tensors = Vec::new();
         for (kind, values) in [
-            ("param", &raw),
+            ("param", raw),
             ("m", &self.state.m),
             ("v", &self.state.v),
             ("ema", &self.state.ema),
@@ -322,6 +382,7 @@ impl<'a> Trainer<'a> {
             step: record.step,
         };
         self.model = set_params(self.model.clone(), &raw);
+        self.params = raw;
         Ok(())
     }
 }
