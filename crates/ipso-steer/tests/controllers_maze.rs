@@ -28,8 +28,11 @@ fn cost(cells: &[(usize, usize)]) -> MazeObstacleCost {
     }
 }
 
-/// (agent, goal) situations in the large maze's corridors, and a cell ahead of the agent.
-const CASES: [([f32; 2], [f32; 2], (usize, usize)); 4] = [
+/// An agent position, a goal, and a cell ahead of the agent.
+type Case = ([f32; 2], [f32; 2], (usize, usize));
+
+/// Situations in the large maze's corridors.
+const CASES: [Case; 4] = [
     ([1.0, 1.0], [1.0, 6.0], (1, 2)),
     ([5.0, 4.0], [7.0, 10.0], (5, 5)),
     ([3.0, 9.0], [1.0, 10.0], (2, 9)),
