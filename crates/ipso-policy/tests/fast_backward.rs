@@ -165,6 +165,18 @@ fn gradients_match_burn_two_levels() {
 }
 
 #[test]
+fn gradients_match_burn_over_several_chunks_per_thread() {
+    // 1 thread: chunks of 64 + 6 in one run; 2 threads: two runs of two chunks each.
+    for (threads, n) in [(1, 70), (2, 200)] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| check(&two_levels(), n, 4));
+    }
+}
+
+#[test]
 fn gradients_match_burn_width_change_on_every_level() {
     let cfg = three_levels();
     let names: Vec<String> = FastUnet::tensor_shapes(&cfg)
@@ -204,6 +216,7 @@ fn the_comparison_rejects_a_wrong_gradient() {
 /// Timing of `loss_and_grads` on the small bench network at B = 256 and the maze network at
 /// B = 64 (for profiling):
 /// `cargo test --release -p ipso-policy --test fast_backward step_rate -- --ignored --nocapture`
+/// (`STEP_RATE_ONLY=small` or `maze` to time one).
 #[test]
 #[ignore]
 fn step_rate() {
@@ -225,7 +238,11 @@ fn step_rate() {
         n_groups: 8,
         step_embed_dim: 64,
     };
-    for (cfg, n) in [(small, 256), (maze, 64)] {
+    let only = std::env::var("STEP_RATE_ONLY").unwrap_or_default();
+    for (name, cfg, n) in [("small", small, 256), ("maze", maze, 64)] {
+        if !only.is_empty() && only != name {
+            continue;
+        }
         let values = weights(&cfg, 0);
         let b = batch(&cfg, n, 0);
         for _ in 0..5 {

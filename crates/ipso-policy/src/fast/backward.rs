@@ -1,10 +1,11 @@
 //! The training step's loss and gradients: [`FastUnet::loss_and_grads`].
 //!
-//! The batch is split into chunks like the inference pass (`forward.rs`); each chunk runs the
-//! recording forward pass (`tape.rs`), the loss, and the backward pass through every layer into
-//! its own gradient accumulators and its rows of ∂L/∂(FiLM). Chunk gradients are then summed in
-//! chunk order (deterministic for a given thread count), and the conditioning path's backward
-//! runs once over the whole batch.
+//! The batch is split into chunks like the inference pass (`forward.rs`), and the chunks into
+//! one run of consecutive chunks per rayon thread. Each chunk runs the recording forward pass
+//! (`tape.rs`), the loss, and the backward pass through every layer, adding into its run's
+//! gradient accumulators and writing its rows of ∂L/∂(FiLM). The runs' gradients are then summed
+//! in order (deterministic for a given thread count), and the conditioning path's backward runs
+//! once over the whole batch.
 
 use rayon::prelude::*;
 
@@ -63,32 +64,38 @@ impl FastUnet {
         let chunks = nb.div_ceil(size);
         let split = chunks == 1 && threads > 1;
         let scale = 2.0 / (nb * per).max(1) as f32;
-        let work = |(i, df): (usize, &mut [f32])| {
-            let lo = i * size;
-            let n = df.len() / w;
-            self.chunk_grads(
-                &noisy[lo * per..(lo + n) * per],
-                &ct.film[lo * w..(lo + n) * w],
-                &target_noise[lo * per..(lo + n) * per],
-                n,
-                scale,
-                df,
-                split,
-            )
+        // One task per thread, each running its run of consecutive chunks into one set of
+        // accumulators.
+        let group = chunks.div_ceil(threads.min(chunks).max(1)) * size;
+        let work = |(gi, dfg): (usize, &mut [f32])| {
+            let mut g = NetGrads::zeros(self);
+            let mut loss = 0.0f64;
+            for (ci, df) in dfg.chunks_mut(size * w).enumerate() {
+                let lo = gi * group + ci * size;
+                let n = df.len() / w;
+                loss += self.chunk_grads(
+                    &noisy[lo * per..(lo + n) * per],
+                    &ct.film[lo * w..(lo + n) * w],
+                    &target_noise[lo * per..(lo + n) * per],
+                    n,
+                    scale,
+                    df,
+                    &mut g,
+                    split,
+                );
+            }
+            (loss, g)
         };
-        let mut parts: Vec<(f64, NetGrads)> = if chunks <= 1 {
+        let mut parts: Vec<(f64, NetGrads)> = if nb <= group {
             vec![work((0, &mut dfilm[..]))]
         } else {
             dfilm
-                .par_chunks_mut(size * w)
+                .par_chunks_mut(group * w)
                 .enumerate()
                 .map(work)
                 .collect()
         };
-        let (mut loss, mut grads) = match parts.is_empty() {
-            true => (0.0, NetGrads::zeros(self)),
-            false => parts.remove(0),
-        };
+        let (mut loss, mut grads) = parts.remove(0);
         for (l, g) in &parts {
             loss += l;
             grads.add(g);
@@ -118,8 +125,8 @@ impl FastUnet {
         out
     }
 
-    /// Loss sum (not yet averaged) and gradients of one chunk of `nb` samples; writes the
-    /// chunk's ∂L/∂(FiLM rows) into `dfilm`. `scale` = ∂(mean)/∂(squared error).
+    /// Loss sum (not yet averaged) of one chunk of `nb` samples, adding its gradients to `g`
+    /// and writing its ∂L/∂(FiLM rows) into `dfilm`. `scale` = ∂(mean)/∂(squared error).
     #[allow(clippy::too_many_arguments)]
     fn chunk_grads(
         &self,
@@ -129,8 +136,9 @@ impl FastUnet {
         nb: usize,
         scale: f32,
         dfilm: &mut [f32],
+        g: &mut NetGrads,
         split: bool,
-    ) -> (f64, NetGrads) {
+    ) -> f64 {
         let (t, a) = (self.cfg.horizon, self.cfg.action_dim);
         let mut rows = Rows::default();
         rows.split = split;
@@ -147,11 +155,10 @@ impl FastUnet {
                 *d = scale * r;
             }
         }
-        let mut g = NetGrads::zeros(self);
         let mut s = GradScratch::default();
         s.split = split;
-        self.backward_tape(&tape, film, &dout, &mut g, dfilm, &mut s);
-        (loss, g)
+        self.backward_tape(&tape, film, &dout, g, dfilm, &mut s);
+        loss
     }
 
     /// Backward pass of one chunk from ∂L/∂(output) `dout` (padded (nb, T, A)).

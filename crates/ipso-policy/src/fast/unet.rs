@@ -40,8 +40,9 @@ pub(crate) struct Workspace {
     pub(crate) coef: Vec<f32>,
 }
 
-/// Inference-only conditional U-Net1D on the CPU, numerically matching LeRobot's
-/// `DiffusionConditionalUnet1d` (see `shared/spec/diffusion-policy.md`).
+/// Conditional U-Net1D on the CPU, numerically matching LeRobot's `DiffusionConditionalUnet1d`
+/// (see `shared/spec/diffusion-policy.md`): inference ([`FastUnet::forward`]) and training
+/// gradients ([`FastUnet::loss_and_grads`]).
 pub struct FastUnet {
     pub(crate) cfg: UnetConfig,
     /// Step encoder: Linear(d, 4d) → Mish → Linear(4d, d).
