@@ -35,10 +35,15 @@ impl GnGrad {
 /// Gradients of one residual block (its FiLM encoder's live in the combined FiLM layer's).
 #[derive(Clone)]
 pub(crate) struct BlockGrad {
+    /// First convolution.
     pub(crate) conv1: LinGrad,
+    /// First GroupNorm.
     pub(crate) gn1: GnGrad,
+    /// Second convolution.
     pub(crate) conv2: LinGrad,
+    /// Second GroupNorm.
     pub(crate) gn2: GnGrad,
+    /// 1x1 residual convolution, when the block has one.
     pub(crate) residual: Option<LinGrad>,
 }
 
@@ -79,25 +84,36 @@ fn add(a: &mut [f32], b: &[f32]) {
 /// Gradients of one down or up stage.
 #[derive(Clone)]
 pub(crate) struct StageGrad {
+    /// The two residual blocks.
     pub(crate) blocks: Vec<BlockGrad>,
+    /// Downsampling or (transposed) upsampling convolution, when the stage has one.
     pub(crate) resample: Option<LinGrad>,
 }
 
 /// Gradients of every layer a batch chunk touches (all but the conditioning path).
 #[derive(Clone)]
 pub(crate) struct NetGrads {
+    /// Down stages.
     pub(crate) down: Vec<StageGrad>,
+    /// Middle blocks.
     pub(crate) mid: Vec<BlockGrad>,
+    /// Up stages.
     pub(crate) up: Vec<StageGrad>,
+    /// Final block's convolution.
     pub(crate) final_conv: LinGrad,
+    /// Final block's GroupNorm.
     pub(crate) final_gn: GnGrad,
+    /// Final 1x1 convolution.
     pub(crate) final_out: LinGrad,
 }
 
 /// Gradients of the conditioning path: the two step-encoder linears and the combined FiLM layer.
 pub(crate) struct CondGrads {
+    /// Step encoder Linear(d, 4d).
     pub(crate) step1: LinGrad,
+    /// Step encoder Linear(4d, d).
     pub(crate) step2: LinGrad,
+    /// All blocks' FiLM encoders side by side (GEMM layout (d + cond, Σ 2·C_out)).
     pub(crate) film: LinGrad,
 }
 

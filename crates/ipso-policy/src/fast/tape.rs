@@ -41,8 +41,11 @@ pub(crate) struct StageTape {
 pub(crate) struct Tape {
     /// Samples in the chunk.
     pub(crate) nb: usize,
+    /// Down stages.
     pub(crate) down: Vec<StageTape>,
+    /// Middle blocks.
     pub(crate) mid: Vec<BlockTape>,
+    /// Up stages.
     pub(crate) up: Vec<StageTape>,
     /// Final conv block: its input, pre-norm output with statistics, and Mish output.
     pub(crate) fin_x: Vec<f32>,
