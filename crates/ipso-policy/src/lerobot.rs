@@ -179,6 +179,7 @@ pub fn load_lerobot_policy(dir: &Path) -> Result<DiffusionPolicy> {
         obs_steps: spec.obs_steps,
         action_steps: spec.action_steps,
         obs_normalizer: MinMaxNormalizer { min, max },
+        obs_features: Default::default(),
         action_normalizer: MinMaxNormalizer {
             min: stat("normalize_targets", "action", "min")?,
             max: stat("normalize_targets", "action", "max")?,

@@ -4,6 +4,7 @@
 pub mod config;
 pub mod error;
 pub mod fast;
+pub mod features;
 pub mod lerobot;
 pub mod policy;
 pub mod schedule;

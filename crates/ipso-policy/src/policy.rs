@@ -4,6 +4,7 @@
 use crate::config::UnetConfig;
 use crate::error::{PolicyError, Result, check_finite, io_err};
 use crate::fast::FastUnet;
+use crate::features::ObsFeatures;
 use crate::schedule::{NoiseSchedule, ScheduleConfig, randn};
 use crate::tensors::{read_tensor_file, write_tensor_file};
 use crate::unet::{ConditionalUnet1d, named_tensors, unet_from_tensors};
@@ -35,6 +36,9 @@ pub struct PolicyMeta {
     pub action_steps: usize,
     /// Per-step observation normaliser (width obs_dim).
     pub obs_normalizer: MinMaxNormalizer,
+    /// How normalised observations become the condition (absent in older files: none).
+    #[serde(default)]
+    pub obs_features: ObsFeatures,
     /// Action normaliser (width action_dim).
     pub action_normalizer: MinMaxNormalizer,
     /// Optimisation steps the weights were trained for.
@@ -47,10 +51,16 @@ impl PolicyMeta {
     /// Check that the parts agree with each other.
     pub fn validate(&self) -> Result<()> {
         self.unet.validate().map_err(PolicyError::Config)?;
-        if self.obs_steps * self.obs_dim != self.unet.cond_dim {
+        self.obs_features.validate().map_err(PolicyError::Config)?;
+        let width = self.obs_features.width(self.obs_dim);
+        if self.obs_steps * width != self.unet.cond_dim {
             return Err(PolicyError::Config(format!(
-                "obs_steps {} x obs_dim {} != the network's cond_dim {}",
-                self.obs_steps, self.obs_dim, self.unet.cond_dim
+                "obs_steps {} x feature width {} (obs_dim {}, {} Fourier octaves) != the network's cond_dim {}",
+                self.obs_steps,
+                width,
+                self.obs_dim,
+                self.obs_features.fourier_octaves,
+                self.unet.cond_dim
             )));
         }
         if self.obs_normalizer.dim() != self.obs_dim
@@ -149,18 +159,20 @@ impl DiffusionPolicy {
         self.meta.unet.action_dim
     }
 
-    /// Width of one condition row (To · obs_dim).
+    /// Width of one condition row (To · the feature width of one observation step).
     pub fn cond_dim(&self) -> usize {
         self.meta.unet.cond_dim
     }
 
-    /// Normalise raw observation histories (B, To · obs_dim) into conditions.
+    /// Normalise raw observation histories (B, To · obs_dim) into conditions (B, cond_dim):
+    /// min-max normalisation, then the policy's observation features.
     pub fn normalize_obs(&self, obs: &[f32]) -> Result<Vec<f32>> {
-        if obs.is_empty() || !obs.len().is_multiple_of(self.cond_dim()) {
+        let raw = self.meta.obs_steps * self.meta.obs_dim;
+        if obs.is_empty() || !obs.len().is_multiple_of(raw) {
             return Err(PolicyError::Shape(format!(
                 "observation history has {} values, expected a multiple of {} (To={} x obs_dim={})",
                 obs.len(),
-                self.cond_dim(),
+                raw,
                 self.meta.obs_steps,
                 self.meta.obs_dim
             )));
@@ -171,7 +183,7 @@ impl DiffusionPolicy {
             .obs_normalizer
             .tiled(self.meta.obs_steps)
             .normalize(&mut c);
-        Ok(c)
+        Ok(self.meta.obs_features.encode(&c, self.meta.obs_dim))
     }
 
     /// Map raw actions (…, A) into the policy's normalised space, in place.

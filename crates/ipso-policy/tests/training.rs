@@ -159,3 +159,32 @@ fn fast_and_burn_backends_take_the_same_steps() {
     };
     assert!(e.to_string().contains("backend must be"), "{e}");
 }
+
+#[test]
+fn fourier_observation_features_widen_the_condition_and_survive_save_and_load() {
+    use ipso_policy::features::ObsFeatures;
+    let data = bimodal(20, 0);
+    let mut cfg = small_config(3);
+    cfg.network.down_dims = vec![8, 16];
+    cfg.network.step_embed_dim = 8;
+    cfg.obs_features = ObsFeatures { fourier_octaves: 3 };
+    let tmp = std::env::temp_dir().join(format!("ipso-features-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let mut t = Trainer::new(cfg, &data, serde_json::Value::Null).unwrap();
+    run_training(&mut t, &opts(&tmp, None, false)).unwrap();
+    let p = DiffusionPolicy::load(&tmp.join("policy")).unwrap();
+    // One step of 2 values, each with 3 octaves of sin and cos: 2 × 7.
+    assert_eq!(p.cond_dim(), 14);
+    assert_eq!(p.meta.obs_features, ObsFeatures { fourier_octaves: 3 });
+    let obs = [0.0f32, 0.0];
+    let cond = p.normalize_obs(&obs).unwrap();
+    let mut norm = obs.to_vec();
+    p.meta.obs_normalizer.normalize(&mut norm);
+    assert_eq!(cond, p.meta.obs_features.encode(&norm, 2));
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    assert_eq!(p.sample(&obs, 2, &mut rng).unwrap().len(), 2 * H * 2);
+    // Histories come in the raw width (2 per step), not the feature width.
+    assert!(p.normalize_obs(&[0.0; 3]).is_err());
+    assert_eq!(p.normalize_obs(&[0.0; 4]).unwrap().len(), 28);
+    let _ = std::fs::remove_dir_all(&tmp);
+}

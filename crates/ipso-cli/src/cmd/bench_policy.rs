@@ -70,6 +70,7 @@ fn policy_for(cfg: &UnetConfig) -> Result<DiffusionPolicy> {
         obs_steps: 1,
         action_steps: 1,
         obs_normalizer: unit(cfg.cond_dim),
+        obs_features: Default::default(),
         action_normalizer: unit(cfg.action_dim),
         train_step: 0,
         provenance: json!("random weights for benchmarking"),

@@ -2,6 +2,7 @@
 
 use super::optimizer::OptimConfig;
 use crate::config::UnetConfig;
+use crate::features::ObsFeatures;
 use crate::schedule::ScheduleConfig;
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +48,8 @@ pub struct TrainConfig {
     pub action_steps: usize,
     /// Network size.
     pub network: NetworkConfig,
+    /// Condition features of the observations (default: the normalised observation only).
+    pub obs_features: ObsFeatures,
     /// Noise schedule.
     pub schedule: ScheduleConfig,
     /// Optimiser, LR schedule and EMA.
@@ -78,6 +81,7 @@ impl Default for TrainConfig {
             obs_steps: 2,
             action_steps: 8,
             network: NetworkConfig::default(),
+            obs_features: ObsFeatures::default(),
             schedule: ScheduleConfig::default(),
             optim: OptimConfig::default(),
             steps: 10_000,
@@ -98,7 +102,7 @@ impl TrainConfig {
         UnetConfig {
             action_dim,
             horizon: self.horizon,
-            cond_dim: self.obs_steps * obs_dim,
+            cond_dim: self.obs_steps * self.obs_features.width(obs_dim),
             down_dims: self.network.down_dims.clone(),
             kernel_size: self.network.kernel_size,
             n_groups: self.network.n_groups,
@@ -108,6 +112,7 @@ impl TrainConfig {
 
     /// Check settings that no network config catches.
     pub fn validate(&self) -> Result<(), String> {
+        self.obs_features.validate()?;
         if self.steps == 0 || self.batch_size == 0 {
             return Err("steps and batch_size must be positive".into());
         }

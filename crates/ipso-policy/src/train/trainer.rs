@@ -102,6 +102,7 @@ impl<'a> Trainer<'a> {
             obs_steps: cfg.obs_steps,
             action_steps: cfg.action_steps,
             obs_normalizer,
+            obs_features: cfg.obs_features,
             action_normalizer,
             train_step: 0,
             provenance,
@@ -157,6 +158,7 @@ impl<'a> Trainer<'a> {
             .obs_normalizer
             .tiled(self.cfg.obs_steps)
             .normalize(&mut cond);
+        let cond = self.meta.obs_features.encode(&cond, self.meta.obs_dim);
         self.meta.action_normalizer.normalize(&mut actions);
         let noise = randn(rng, actions.len());
         let t: Vec<usize> = picks
