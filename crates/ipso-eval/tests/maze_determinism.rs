@@ -31,8 +31,8 @@ fn tiny_policy() -> Arc<DiffusionPolicy> {
         obs_dim: 4,
         obs_steps: 2,
         action_steps: 8,
+        obs_features: Default::default(),
         obs_normalizer: MinMaxNormalizer {
-            obs_features: Default::default(),
             min: vec![0.0, 0.0, 0.0, 0.0],
             max: vec![8.0, 11.0, 8.0, 11.0],
         },

@@ -147,8 +147,8 @@ fn lerobot_style_policy() -> DiffusionPolicy {
         obs_dim: 20,
         obs_steps: 2,
         action_steps: 8,
+        obs_features: Default::default(),
         obs_normalizer: MinMaxNormalizer {
-            obs_features: Default::default(),
             min: vec![0.0; 20],
             max: vec![512.0; 20],
         },
