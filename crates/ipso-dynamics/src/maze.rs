@@ -16,6 +16,10 @@ impl DynamicsModel for MazeDynamics {
         2
     }
 
+    fn predicted_dim(&self) -> usize {
+        2
+    }
+
     fn action_dim(&self) -> usize {
         2
     }

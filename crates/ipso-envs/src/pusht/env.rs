@@ -134,6 +134,33 @@ impl PushT {
         ))
     }
 
+    /// Restore a mid-episode state: agent position and velocity, block at rest at `block`
+    /// (as observed: no extra substep, the next [`PushT::try_step`] starts from it). Used by
+    /// simulator-backed planning models; contact warm-start impulses are not restored.
+    pub fn set_state(&mut self, agent: P2, agent_vel: P2, block: Pose) -> Result<(), PushTError> {
+        let v = [
+            agent[0],
+            agent[1],
+            agent_vel[0],
+            agent_vel[1],
+            block.x,
+            block.y,
+            block.angle,
+        ];
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(PushTError::NonFinite {
+                what: "state",
+                values: v.to_vec(),
+            });
+        }
+        self.world = World::new(&self.params, agent, block);
+        self.agent_pos = agent;
+        self.agent_vel = agent_vel;
+        self.steps = 0;
+        self.last_action = None;
+        Ok(())
+    }
+
     /// Fresh world with the given agent position and block pose, then one substep.
     fn place(&mut self, agent: P2, block: Pose) -> PushTObs {
         self.world = World::new(&self.params, agent, block);
