@@ -32,6 +32,9 @@ enum Command {
     /// Replay recorded demonstrations in the simulator and report the drift.
     #[command(subcommand)]
     Replay(cmd::replay::ReplayCommand),
+    /// PushT keypoint dynamics models: train, evaluate.
+    #[command(subcommand)]
+    Dynamics(cmd::dynamics::DynamicsCommand),
     /// Benchmarks (policy, pusht).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
@@ -68,5 +71,6 @@ fn run(cli: Cli) -> Result<()> {
         Command::Train(a) => cmd::train::run(a),
         Command::Replay(r) => cmd::replay::run(r),
         Command::Bench(b) => cmd::bench::run(b),
+        Command::Dynamics(d) => cmd::dynamics::run(d),
     }
 }

@@ -1,6 +1,7 @@
 //! Planning models T(o_plan, a) → o_plan': predict where a batch of action sequences goes.
 
 pub mod maze;
+pub mod pusht;
 
 /// Predicts planning states for a batch of raw action sequences.
 pub trait DynamicsModel {

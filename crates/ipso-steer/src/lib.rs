@@ -9,6 +9,7 @@ pub mod guided;
 pub mod ipso;
 pub mod maze;
 pub mod phr;
+pub mod pusht;
 
 pub use alignment::{AlignmentConfig, alignment_cost};
 pub use cem::{CemConfig, CemResult, cem_optimize};

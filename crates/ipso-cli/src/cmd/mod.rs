@@ -6,6 +6,7 @@ pub mod bench_pusht;
 pub mod collect;
 pub mod datasets;
 pub mod demo;
+pub mod dynamics;
 pub mod eval_maze;
 pub mod methods;
 pub mod replay;

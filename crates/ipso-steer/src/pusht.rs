@@ -1,0 +1,203 @@
+//! PushT's environment cost G with run-time disc obstacles.
+//!
+//! A dynamics model predicts one keypoint observation per step (9 block keypoints, agent);
+//! each predicted step is checked for the agent disc or the T (fitted to the predicted
+//! keypoints by least squares) touching an obstacle: G counts those steps (the indicator
+//! summed over the sequence). A smooth margin term Σ relu(margin − clearance), with the
+//! clearance the smaller of the agent's and the block's signed distance to each obstacle,
+//! gives CEM a slope to follow. Predictions start from the planning state with the first
+//! executed step (index `from` of each sequence), as in [`crate::maze`].
+
+use crate::maze::EnvCost;
+use ipso_dynamics::DynamicsModel;
+use ipso_envs::pusht::Obstacle;
+use ipso_envs::pusht::keypoints::pose_from_obs;
+use ipso_envs::pusht::obstacle::t_signed_distance;
+
+/// The environment cost of PushT with run-time obstacles, over a planning model `D` whose
+/// predicted steps are 20-wide keypoint observations.
+#[derive(Debug, Clone)]
+pub struct PushTObstacleCost<D> {
+    /// The planning model.
+    pub dynamics: D,
+    /// Obstacles known to the planner.
+    pub obstacles: Vec<Obstacle>,
+    /// Agent radius, px (15 in the reference).
+    pub agent_radius: f64,
+    /// Margin of the smooth penalty, px.
+    pub margin: f64,
+}
+
+/// Clearances of one predicted step to one obstacle: (agent disc, block T), px (negative =
+/// overlapping).
+fn clearances(o: &Obstacle, obs: &[f64], agent_radius: f64) -> (f64, f64) {
+    let (pose, agent) = pose_from_obs(obs);
+    (
+        o.signed_distance(agent) - agent_radius,
+        t_signed_distance(o.center, &pose) - o.radius,
+    )
+}
+
+impl<D: DynamicsModel> PushTObstacleCost<D> {
+    /// Costs of predicted keypoint observations (N, H, 20), one per sequence.
+    pub fn cost_of_predictions(&self, predicted: &[f64], horizon: usize) -> Vec<EnvCost> {
+        let w = 20;
+        predicted
+            .chunks_exact(horizon * w)
+            .map(|traj| {
+                let mut c = EnvCost {
+                    violations: 0.0,
+                    margin: 0.0,
+                };
+                for obs in traj.chunks_exact(w) {
+                    let mut touched = false;
+                    for o in &self.obstacles {
+                        let (da, db) = clearances(o, obs, self.agent_radius);
+                        touched |= da < 0.0 || db < 0.0;
+                        c.margin += (self.margin - da.min(db)).max(0.0);
+                    }
+                    if touched {
+                        c.violations += 1.0;
+                    }
+                }
+                c
+            })
+            .collect()
+    }
+
+    /// Costs of raw target sequences (N, H, 2), predicted from the planning `state` starting
+    /// at step `from` of each sequence.
+    pub fn evaluate(
+        &self,
+        state: &[f64],
+        raw: &[f32],
+        horizon: usize,
+        from: usize,
+    ) -> Vec<EnvCost> {
+        assert_eq!(
+            self.dynamics.predicted_dim(),
+            20,
+            "PushT G needs keypoint predictions"
+        );
+        let tail: Vec<f32> = raw
+            .chunks_exact(horizon * 2)
+            .flat_map(|s| s[from * 2..].iter().copied())
+            .collect();
+        let h = horizon - from;
+        if h == 0 {
+            return vec![
+                EnvCost {
+                    violations: 0.0,
+                    margin: 0.0
+                };
+                raw.len() / (horizon * 2).max(1)
+            ];
+        }
+        let mut pred = Vec::new();
+        self.dynamics.predict(state, &tail, h, &mut pred);
+        self.cost_of_predictions(&pred, h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipso_dynamics::pusht::eval::NoMotion;
+    use ipso_dynamics::pusht::oracle::OracleDynamics;
+    use ipso_dynamics::pusht::planning_state;
+    use ipso_envs::pusht::Pose;
+    use ipso_envs::pusht::keypoints::keypoint_obs;
+
+    fn cost<D>(dynamics: D, center: [f64; 2]) -> PushTObstacleCost<D> {
+        PushTObstacleCost {
+            dynamics,
+            obstacles: vec![Obstacle {
+                center,
+                radius: 20.0,
+            }],
+            agent_radius: 15.0,
+            margin: 10.0,
+        }
+    }
+
+    /// Block far in the top-left corner, agent at (300, 300) at rest.
+    fn state() -> Vec<f64> {
+        let o = keypoint_obs(&Pose::new(90.0, 60.0, 0.0), [300.0, 300.0]);
+        planning_state(&o, &o, [0.0, 0.0])
+    }
+
+    #[test]
+    fn agent_through_the_obstacle_is_counted() {
+        // Targets marching +10 px/step in x from the agent, through an obstacle at (400, 300).
+        let seq: Vec<f32> = (1..=20)
+            .flat_map(|k| [300.0 + 10.0 * k as f32, 300.0])
+            .collect();
+        let c = cost(OracleDynamics::default(), [400.0, 300.0]).evaluate(&state(), &seq, 20, 0);
+        // The agent (lagging its targets) spends several steps within 35 px of x = 400.
+        assert!(c[0].violations >= 3.0, "{:?}", c[0]);
+        assert!(c[0].violations < 20.0, "{:?}", c[0]);
+        assert!(c[0].margin > 0.0);
+        // Far away (the agent goes the other way): nothing.
+        let away: Vec<f32> = (1..=20)
+            .flat_map(|k| [300.0 - 5.0 * k as f32, 300.0 + 5.0 * k as f32])
+            .collect();
+        let c = cost(OracleDynamics::default(), [400.0, 300.0]).evaluate(&state(), &away, 20, 0);
+        assert_eq!(
+            c[0],
+            EnvCost {
+                violations: 0.0,
+                margin: 0.0
+            }
+        );
+    }
+
+    #[test]
+    fn skips_the_steps_before_from() {
+        // Steps 0..10 sit on the obstacle in the sequence but are already executed; the rest
+        // stay at the (distant) agent position.
+        let mut seq: Vec<f32> = (0..10).flat_map(|_| [400.0, 300.0]).collect();
+        seq.extend((0..10).flat_map(|_| [300.0f32, 300.0]));
+        let c = cost(OracleDynamics::default(), [400.0, 300.0]).evaluate(&state(), &seq, 20, 10);
+        assert_eq!(c[0].violations, 0.0);
+        let c = cost(OracleDynamics::default(), [400.0, 300.0]).evaluate(&state(), &seq, 20, 0);
+        assert!(c[0].violations > 0.0);
+    }
+
+    #[test]
+    fn block_overlapping_the_obstacle_is_counted() {
+        // Nothing moves; the T's stem (x 75..105, y 90..180 at pose (90, 60, 0)) overlaps a
+        // disc centred 10 px right of it, while the agent is far away.
+        let c = cost(NoMotion, [115.0, 150.0]);
+        let r = c.evaluate(&state(), &[300.0, 300.0, 300.0, 300.0, 300.0, 300.0], 3, 0);
+        assert_eq!(r[0].violations, 3.0);
+        // The same obstacle 40 px from the stem: clear, but inside the margin? 40 − 20 = 20 > 10.
+        let c = cost(NoMotion, [145.0, 150.0]);
+        let r = c.evaluate(&state(), &[300.0; 6], 3, 0);
+        assert_eq!(
+            r[0],
+            EnvCost {
+                violations: 0.0,
+                margin: 0.0
+            }
+        );
+        // 28 px from the stem: clear by 8 px, so only the margin term (2 px per step).
+        let c = cost(NoMotion, [133.0, 150.0]);
+        let r = c.evaluate(&state(), &[300.0; 6], 3, 0);
+        assert_eq!(r[0].violations, 0.0);
+        assert!((r[0].margin - 6.0).abs() < 1e-9, "{:?}", r[0]);
+    }
+
+    #[test]
+    fn a_rotated_block_fitted_from_noisy_keypoints_is_still_seen() {
+        let pose = Pose::new(250.0, 250.0, 1.0);
+        let mut o = keypoint_obs(&pose, [450.0, 450.0]);
+        for (i, v) in o.iter_mut().take(18).enumerate() {
+            *v += if i % 2 == 0 { 0.7 } else { -0.6 };
+        }
+        // The centre of gravity of the block lies inside the T: an obstacle there touches.
+        let cog = pose.apply([0.0, 45.0]);
+        let c = cost(NoMotion, cog);
+        let r = c.cost_of_predictions(&o, 1);
+        assert_eq!(r[0].violations, 1.0);
+    }
+}
