@@ -1,14 +1,18 @@
 //! Inputs and targets of the learned keypoint model, and their per-dimension normalisers.
 //!
-//! The network sees `(obs_{t-1}, obs_t, action_t)` in one of two encodings ([`FeatureKind`])
-//! and predicts the change `obs_{t+1} − obs_t` (20). Both are standardised per dimension
-//! (mean 0, std 1) with statistics fitted on the training transitions.
+//! The network sees `(obs_{t-1}, obs_t, action_t)` in one of three encodings
+//! ([`FeatureKind`]) and predicts the change `obs_{t+1} − obs_t` (20; in the block frame for
+//! [`FeatureKind::BlockFrame`]). Both are standardised per dimension (mean 0, std 1) with
+//! statistics fitted on the training transitions.
 
 use super::OBS_DIM;
+use ipso_envs::pusht::keypoints::pose_from_obs;
 use serde::{Deserialize, Serialize};
 
-/// Width of the network input (both encodings).
+/// Width of the network input of the world-frame encodings.
 pub const INPUT_DIM: usize = 42;
+/// Width of the network input of the block-frame encoding.
+pub const BLOCK_FRAME_DIM: usize = 30;
 
 /// How `(obs_{t-1}, obs_t, action_t)` is encoded for the network.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -20,9 +24,54 @@ pub enum FeatureKind {
     /// agent_t (2)]`: contact geometry relative to the agent, motion as differences, and the
     /// absolute agent position (walls).
     AgentRelative,
+    /// Rotated into the frame of the block fitted to obs_t (origin at its body origin):
+    /// `[agent (2), agent motion (2), action − agent (2), keypoint motions (18), block
+    /// origin x, y, cos θ, sin θ, agent x, y (world, 6)]`; targets rotated likewise.
+    BlockFrame,
 }
 
-/// Encode one transition's input into `out` (INPUT_DIM).
+impl FeatureKind {
+    /// Width of the encoded input.
+    pub fn input_dim(self) -> usize {
+        match self {
+            FeatureKind::BlockFrame => BLOCK_FRAME_DIM,
+            _ => INPUT_DIM,
+        }
+    }
+}
+
+/// The block frame of an observation: (cos θ, sin θ, origin).
+fn block_frame(cur: &[f64]) -> (f64, f64, [f64; 2]) {
+    let (pose, _) = pose_from_obs(cur);
+    let (s, c) = pose.angle.sin_cos();
+    (c, s, [pose.x, pose.y])
+}
+
+/// Express world displacement pairs of `delta` (20) in the model's frame, in place.
+pub fn encode_target(kind: FeatureKind, cur: &[f64], delta: &mut [f64]) {
+    if kind == FeatureKind::BlockFrame {
+        let (c, s, _) = block_frame(cur);
+        for p in delta.chunks_exact_mut(2) {
+            let (x, y) = (p[0], p[1]);
+            p[0] = c * x + s * y;
+            p[1] = -s * x + c * y;
+        }
+    }
+}
+
+/// Undo [`encode_target`]: model-frame displacement pairs back to the world, in place.
+pub fn decode_target(kind: FeatureKind, cur: &[f64], delta: &mut [f64]) {
+    if kind == FeatureKind::BlockFrame {
+        let (c, s, _) = block_frame(cur);
+        for p in delta.chunks_exact_mut(2) {
+            let (x, y) = (p[0], p[1]);
+            p[0] = c * x - s * y;
+            p[1] = s * x + c * y;
+        }
+    }
+}
+
+/// Encode one transition's input into `out` (`kind.input_dim()`).
 pub fn encode_input(
     kind: FeatureKind,
     prev: &[f64],
@@ -52,6 +101,28 @@ pub fn encode_input(
             out[39] = (action[1] - ay) as f32;
             out[40] = ax as f32;
             out[41] = ay as f32;
+        }
+        FeatureKind::BlockFrame => {
+            let (c, s, o) = block_frame(cur);
+            let rot = |x: f64, y: f64| [(c * x + s * y) as f32, (-s * x + c * y) as f32];
+            let pairs = [
+                rot(ax - o[0], ay - o[1]),
+                rot(ax - prev[18], ay - prev[19]),
+                rot(action[0] - ax, action[1] - ay),
+            ];
+            for (k, p) in pairs.iter().enumerate() {
+                out[2 * k] = p[0];
+                out[2 * k + 1] = p[1];
+            }
+            for i in 0..9 {
+                let p = rot(cur[2 * i] - prev[2 * i], cur[2 * i + 1] - prev[2 * i + 1]);
+                out[6 + 2 * i] = p[0];
+                out[7 + 2 * i] = p[1];
+            }
+            let world = [o[0], o[1], c, s, ax, ay];
+            for (k, v) in world.iter().enumerate() {
+                out[24 + k] = *v as f32;
+            }
         }
     }
 }
@@ -170,5 +241,49 @@ mod tests {
         assert_eq!(a[0], 100.0);
         assert_eq!(a[20], 104.0);
         assert_eq!(a[41], 210.0);
+    }
+
+    #[test]
+    fn block_frame_is_rotation_invariant_and_targets_round_trip() {
+        use ipso_envs::pusht::Pose;
+        use ipso_envs::pusht::keypoints::keypoint_obs;
+        // The same scene about the block origin, rotated by 1 rad: the frame-local parts agree.
+        let scene = |rot: f64| {
+            let turn = |p: [f64; 2]| {
+                let (s, c) = rot.sin_cos();
+                let (x, y) = (p[0] - 200.0, p[1] - 200.0);
+                [200.0 + c * x - s * y, 200.0 + s * x + c * y]
+            };
+            let prev = keypoint_obs(&Pose::new(200.0, 200.0, 0.3 + rot), turn([150.0, 140.0]));
+            let cur = keypoint_obs(&Pose::new(200.0, 200.0, 0.32 + rot), turn([155.0, 141.0]));
+            let mut out = [0f32; BLOCK_FRAME_DIM];
+            encode_input(
+                FeatureKind::BlockFrame,
+                &prev,
+                &cur,
+                turn([170.0, 150.0]),
+                &mut out,
+            );
+            (out, cur)
+        };
+        let (a, cur) = scene(0.0);
+        let (b, _) = scene(1.0);
+        for k in 0..24 {
+            assert!(
+                (a[k] - b[k]).abs() < 1e-3,
+                "feature {k}: {} vs {}",
+                a[k],
+                b[k]
+            );
+        }
+        assert!((a[26] - b[26]).abs() > 0.1, "the world angle differs");
+        let mut d: Vec<f64> = (0..20).map(|i| i as f64 - 7.0).collect();
+        let orig = d.clone();
+        encode_target(FeatureKind::BlockFrame, &cur, &mut d);
+        assert!((d[0] - orig[0]).abs() > 1e-3);
+        decode_target(FeatureKind::BlockFrame, &cur, &mut d);
+        for (x, y) in d.iter().zip(&orig) {
+            assert!((x - y).abs() < 1e-9);
+        }
     }
 }

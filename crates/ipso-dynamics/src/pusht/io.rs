@@ -4,7 +4,7 @@
 //! everything and reports which file is wrong.
 
 use super::OBS_DIM;
-use super::features::{INPUT_DIM, Standardizer};
+use super::features::Standardizer;
 use super::mlp::Mlp;
 use super::model::{FORMAT, LearnedDynamics, ModelConfig};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -126,17 +126,18 @@ pub fn load(dir: &Path) -> Result<LearnedDynamics, ModelIoError> {
         ));
     }
     let s = &config.sizes;
-    if s.len() < 2 || s[0] != INPUT_DIM || s[s.len() - 1] != OBS_DIM || s.contains(&0) {
+    let in_dim = config.features.input_dim();
+    if s.len() < 2 || s[0] != in_dim || s[s.len() - 1] != OBS_DIM || s.contains(&0) {
         return Err(invalid(
             &cpath,
-            format!("sizes {s:?}: need {INPUT_DIM} inputs, {OBS_DIM} outputs, no empty layer"),
+            format!("sizes {s:?}: need {in_dim} inputs, {OBS_DIM} outputs, no empty layer"),
         ));
     }
     let npath = dir.join("normalizer.json");
     let norms: Normalizers = serde_json::from_slice(&read(&npath)?)
         .map_err(|e| invalid(&npath, format!("not a normaliser file: {e}")))?;
     for (name, n, d) in [
-        ("input", &norms.input, INPUT_DIM),
+        ("input", &norms.input, in_dim),
         ("output", &norms.output, OBS_DIM),
     ] {
         if n.dim() != d || !n.is_valid() {
@@ -208,7 +209,7 @@ pub fn load(dir: &Path) -> Result<LearnedDynamics, ModelIoError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pusht::features::FeatureKind;
+    use crate::pusht::features::{FeatureKind, INPUT_DIM};
 
     fn tiny() -> LearnedDynamics {
         let rows: Vec<f32> = (0..INPUT_DIM * 3).map(|i| i as f32 * 0.5).collect();
@@ -221,6 +222,7 @@ mod tests {
                 holdout_seed: 0,
                 holdout_fraction: 0.02,
                 holdout_min: 4,
+                project_rigid: false,
                 provenance: serde_json::json!({"test": true}),
             },
             input_norm: Standardizer::fit(&rows, INPUT_DIM, 1e-3),

@@ -1,10 +1,11 @@
 //! The learned keypoint dynamics: an [`Mlp`] predicting the standardised change of the
 //! keypoint observation from `(obs_{t-1}, obs_t, action_t)`, rolled out autoregressively.
 
-use super::features::{FeatureKind, INPUT_DIM, Standardizer, encode_input};
+use super::features::{FeatureKind, Standardizer, decode_target, encode_input};
 use super::mlp::Mlp;
 use super::{OBS_DIM, PLAN_STATE_DIM};
 use crate::DynamicsModel;
+use ipso_envs::pusht::keypoints::{pose_from_keypoints, world_keypoints};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -19,7 +20,7 @@ pub struct ModelConfig {
     pub format: String,
     /// Input encoding.
     pub features: FeatureKind,
-    /// Layer widths, input (INPUT_DIM) to output (OBS_DIM).
+    /// Layer widths, input (`features.input_dim()`) to output (OBS_DIM).
     pub sizes: Vec<usize>,
     /// Demonstration hold-out used in training: seed.
     pub holdout_seed: u64,
@@ -27,6 +28,10 @@ pub struct ModelConfig {
     pub holdout_fraction: f64,
     /// Minimum held-out episodes.
     pub holdout_min: usize,
+    /// Snap each predicted step's 9 keypoints onto the nearest rigid T (least-squares pose
+    /// fit) before feeding it back; an inference-time option.
+    #[serde(default)]
+    pub project_rigid: bool,
     /// How it was trained (config, data counts, time, losses); informational.
     #[serde(default)]
     pub provenance: serde_json::Value,
@@ -52,8 +57,9 @@ impl LearnedDynamics {
     /// Standardised network inputs of a batch of transitions (rows of prev, cur, action).
     pub fn inputs(&self, prev: &[f64], cur: &[f64], action: &[f64]) -> Vec<f32> {
         let n = action.len() / 2;
-        let mut x = vec![0f32; n * INPUT_DIM];
-        for (i, row) in x.chunks_exact_mut(INPUT_DIM).enumerate() {
+        let dim = self.config.features.input_dim();
+        let mut x = vec![0f32; n * dim];
+        for (i, row) in x.chunks_exact_mut(dim).enumerate() {
             let o = i * OBS_DIM;
             encode_input(
                 self.config.features,
@@ -71,11 +77,32 @@ impl LearnedDynamics {
     pub fn step(&self, prev: &[f64], cur: &[f64], action: &[f64]) -> Vec<f64> {
         let x = self.inputs(prev, cur, action);
         let mut d: Vec<f32> = x
-            .par_chunks(ROWS * INPUT_DIM)
+            .par_chunks(ROWS * self.config.features.input_dim())
             .flat_map_iter(|c| self.mlp.forward(c))
             .collect();
         self.output_norm.invert(&mut d);
-        cur.iter().zip(&d).map(|(c, d)| c + *d as f64).collect()
+        let mut next = Vec::with_capacity(cur.len());
+        let mut delta = [0f64; OBS_DIM];
+        for (c, dr) in cur.chunks_exact(OBS_DIM).zip(d.chunks_exact(OBS_DIM)) {
+            for (v, x) in delta.iter_mut().zip(dr) {
+                *v = *x as f64;
+            }
+            decode_target(self.config.features, c, &mut delta);
+            let start = next.len();
+            next.extend(c.iter().zip(&delta).map(|(a, b)| a + b));
+            if self.config.project_rigid {
+                let row = &mut next[start..];
+                let kp: [[f64; 2]; 9] = std::array::from_fn(|i| [row[2 * i], row[2 * i + 1]]);
+                for (i, k) in world_keypoints(&pose_from_keypoints(&kp))
+                    .iter()
+                    .enumerate()
+                {
+                    row[2 * i] = k[0];
+                    row[2 * i + 1] = k[1];
+                }
+            }
+        }
+        next
     }
 }
 
@@ -122,5 +149,67 @@ impl DynamicsModel for LearnedDynamics {
             prev = cur;
             cur = next;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pusht::features::INPUT_DIM;
+    use crate::pusht::planning_state;
+    use ipso_envs::pusht::Pose;
+    use ipso_envs::pusht::keypoints::keypoint_obs;
+
+    /// An untrained model with large random outputs (non-rigid keypoint changes).
+    fn random_model(project_rigid: bool) -> LearnedDynamics {
+        let ones = |d: usize| Standardizer {
+            mean: vec![0.0; d],
+            std: vec![5.0; d],
+        };
+        LearnedDynamics {
+            config: ModelConfig {
+                format: FORMAT.into(),
+                features: FeatureKind::AgentRelative,
+                sizes: vec![INPUT_DIM, 16, OBS_DIM],
+                holdout_seed: 0,
+                holdout_fraction: 0.02,
+                holdout_min: 4,
+                project_rigid,
+                provenance: serde_json::Value::Null,
+            },
+            input_norm: ones(INPUT_DIM),
+            output_norm: ones(OBS_DIM),
+            mlp: Mlp::new(&[INPUT_DIM, 16, OBS_DIM], 3),
+        }
+    }
+
+    /// Largest distance of predicted keypoints from the rigid T fitted to them.
+    fn rigid_residual(obs: &[f64]) -> f64 {
+        let kp: [[f64; 2]; 9] = std::array::from_fn(|i| [obs[2 * i], obs[2 * i + 1]]);
+        let fit = world_keypoints(&pose_from_keypoints(&kp));
+        kp.iter()
+            .zip(&fit)
+            .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn rollout_shapes_and_rigid_projection() {
+        let o = keypoint_obs(&Pose::new(250.0, 240.0, 0.4), [200.0, 330.0]);
+        let s = planning_state(&o, &o, [0.0, 0.0]);
+        let seq: Vec<f32> = (0..2 * 5 * 2).map(|i| 200.0 + i as f32).collect();
+        let mut free = Vec::new();
+        random_model(false).predict(&s, &seq, 5, &mut free);
+        assert_eq!(free.len(), 2 * 5 * OBS_DIM);
+        assert!(rigid_residual(&free[4 * OBS_DIM..]) > 0.1);
+        let mut snapped = Vec::new();
+        random_model(true).predict(&s, &seq, 5, &mut snapped);
+        for step in snapped.chunks_exact(OBS_DIM) {
+            assert!(rigid_residual(step) < 1e-9);
+        }
+        // The batch is row-independent: sequence 1 alone predicts what it did in the batch.
+        let mut one = Vec::new();
+        random_model(false).predict(&s, &seq[10..], 5, &mut one);
+        assert_eq!(one[..], free[5 * OBS_DIM..]);
     }
 }

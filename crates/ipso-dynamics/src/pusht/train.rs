@@ -4,7 +4,7 @@
 
 use super::OBS_DIM;
 use super::data::{SimDataConfig, Transitions, demo_transitions, holdout_split, sim_transitions};
-use super::features::{FeatureKind, INPUT_DIM, Standardizer, encode_input};
+use super::features::{FeatureKind, Standardizer, encode_input, encode_target};
 use super::mlp::{Adam, Mlp};
 use super::model::{FORMAT, LearnedDynamics, ModelConfig};
 use ipso_data::pusht::PushTDataset;
@@ -38,6 +38,9 @@ pub struct DynamicsTrainConfig {
     /// robustness of autoregressive rollouts; 0 = none.
     #[serde(default)]
     pub input_noise_px: f64,
+    /// Saved into the model: snap predicted keypoints onto a rigid T during rollouts.
+    #[serde(default)]
+    pub project_rigid: bool,
     /// How many times the training demonstrations are repeated in the data.
     #[serde(default = "one")]
     pub demo_repeat: usize,
@@ -130,7 +133,8 @@ fn batch(
     noise: f64,
     rng: &mut ChaCha8Rng,
 ) -> (Vec<f32>, Vec<f32>) {
-    let mut x = vec![0f32; idx.len() * INPUT_DIM];
+    let dim = kind.input_dim();
+    let mut x = vec![0f32; idx.len() * dim];
     let mut y = vec![0f32; idx.len() * OBS_DIM];
     let mut prev = [0f64; OBS_DIM];
     let mut cur = [0f64; OBS_DIM];
@@ -147,15 +151,15 @@ fn batch(
             }
         }
         let a = [tr.action[2 * i] as f64, tr.action[2 * i + 1] as f64];
-        encode_input(
-            kind,
-            &prev,
-            &cur,
-            a,
-            &mut x[j * INPUT_DIM..(j + 1) * INPUT_DIM],
-        );
+        encode_input(kind, &prev, &cur, a, &mut x[j * dim..(j + 1) * dim]);
+        let mut delta = [0f64; OBS_DIM];
         for d in 0..OBS_DIM {
-            y[j * OBS_DIM + d] = (tr.next[o + d] as f64 - cur[d]) as f32;
+            delta[d] = tr.next[o + d] as f64 - cur[d];
+        }
+        // Rotation preserves lengths, so pixel errors in the model frame are world errors.
+        encode_target(kind, &cur, &mut delta);
+        for d in 0..OBS_DIM {
+            y[j * OBS_DIM + d] = delta[d] as f32;
         }
     }
     (x, y)
@@ -232,11 +236,11 @@ pub fn train(
     let all: Vec<usize> = (0..data.len()).collect();
     let mut rng0 = ChaCha8Rng::seed_from_u64(0);
     let (x_all, y_all) = batch(&data, &all, cfg.features, 0.0, &mut rng0);
-    let input_norm = Standardizer::fit(&x_all, INPUT_DIM, 1e-3);
+    let input_norm = Standardizer::fit(&x_all, cfg.features.input_dim(), 1e-3);
     let output_norm = Standardizer::fit(&y_all, OBS_DIM, 1e-3);
     drop((x_all, y_all));
 
-    let mut sizes = vec![INPUT_DIM];
+    let mut sizes = vec![cfg.features.input_dim()];
     sizes.extend(&cfg.hidden);
     sizes.push(OBS_DIM);
     let mut model = LearnedDynamics {
@@ -247,6 +251,7 @@ pub fn train(
             holdout_seed: cfg.holdout_seed,
             holdout_fraction: cfg.holdout_fraction,
             holdout_min: cfg.holdout_min,
+            project_rigid: cfg.project_rigid,
             provenance,
         },
         input_norm,
