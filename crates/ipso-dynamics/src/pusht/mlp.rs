@@ -1,10 +1,12 @@
 //! A plain multilayer perceptron in f32: SiLU hidden layers, linear output, hand-written
-//! forward and backward passes over row-major minibatches, and the Adam optimiser.
+//! forward and backward passes over row-major minibatches (kernels in [`super::kernels`];
+//! the optimiser in [`super::adam`]).
 //!
 //! Weights of layer l are stored input-major, `(in, out)` row-major, so the forward pass is a
 //! sequence of contiguous row updates. Gradients are computed over fixed 64-row chunks in
 //! parallel and summed in chunk order, so results do not depend on the thread count.
 
+use super::kernels::{affine, mat_acc, outer_acc, sigmoid};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -33,100 +35,6 @@ pub struct Grads {
     pub biases: Vec<Vec<f32>>,
 }
 
-/// Logistic sigmoid.
-#[inline(always)]
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
-}
-
-/// `out[r, :] += Σ_k a[r, k] m[k, :]` for rows of `a` (width `k`) and `m` (k × n), four
-/// rows at a time so each row of `m` is read once per four rows (the per-element order of
-/// the additions is still k = 0, 1, …, as in the plain loop).
-#[inline(always)]
-fn mat_acc(a: &[f32], k: usize, m: &[f32], n: usize, out: &mut [f32]) {
-    let rows = a.len() / k;
-    let full = rows / 4 * 4;
-    for (ab, ob) in a[..full * k]
-        .chunks_exact(4 * k)
-        .zip(out.chunks_exact_mut(4 * n))
-    {
-        let (o0, rest) = ob.split_at_mut(n);
-        let (o1, rest) = rest.split_at_mut(n);
-        let (o2, o3) = rest.split_at_mut(n);
-        for (kk, w) in m.chunks_exact(n).enumerate() {
-            let (c0, c1, c2, c3) = (ab[kk], ab[k + kk], ab[2 * k + kk], ab[3 * k + kk]);
-            for ((((x0, x1), x2), x3), wv) in o0
-                .iter_mut()
-                .zip(o1.iter_mut())
-                .zip(o2.iter_mut())
-                .zip(o3.iter_mut())
-                .zip(w)
-            {
-                *x0 += c0 * wv;
-                *x1 += c1 * wv;
-                *x2 += c2 * wv;
-                *x3 += c3 * wv;
-            }
-        }
-    }
-    for (ar, or) in a[full * k..]
-        .chunks_exact(k)
-        .zip(out[full * n..].chunks_exact_mut(n))
-    {
-        for (c, w) in ar.iter().zip(m.chunks_exact(n)) {
-            for (x, wv) in or.iter_mut().zip(w) {
-                *x += c * wv;
-            }
-        }
-    }
-}
-
-/// `g[k, :] += Σ_r x[r, k] d[r, :]` (the weight gradient), rows r in order, four at a time.
-#[inline(always)]
-fn outer_acc(g: &mut [f32], x: &[f32], k: usize, d: &[f32], n: usize) {
-    let rows = x.len() / k;
-    let full = rows / 4 * 4;
-    for (xb, db) in x[..full * k].chunks_exact(4 * k).zip(d.chunks_exact(4 * n)) {
-        let (d0, rest) = db.split_at(n);
-        let (d1, rest) = rest.split_at(n);
-        let (d2, d3) = rest.split_at(n);
-        for (kk, gr) in g.chunks_exact_mut(n).enumerate() {
-            let (c0, c1, c2, c3) = (xb[kk], xb[k + kk], xb[2 * k + kk], xb[3 * k + kk]);
-            for ((((gv, e0), e1), e2), e3) in gr.iter_mut().zip(d0).zip(d1).zip(d2).zip(d3) {
-                let mut v = *gv;
-                v += c0 * e0;
-                v += c1 * e1;
-                v += c2 * e2;
-                v += c3 * e3;
-                *gv = v;
-            }
-        }
-    }
-    for (xr, dr) in x[full * k..]
-        .chunks_exact(k)
-        .zip(d[full * n..].chunks_exact(n))
-    {
-        for (c, gr) in xr.iter().zip(g.chunks_exact_mut(n)) {
-            for (gv, e) in gr.iter_mut().zip(dr) {
-                *gv += c * e;
-            }
-        }
-    }
-}
-
-/// `out[b, :] = bias + x[b, :] · W` for a batch of rows.
-#[inline(always)]
-fn affine(x: &[f32], w: &[f32], bias: &[f32], n_in: usize, out: &mut Vec<f32>) {
-    let n_out = bias.len();
-    let rows = x.len() / n_in;
-    out.clear();
-    out.reserve(rows * n_out);
-    for _ in 0..rows {
-        out.extend_from_slice(bias);
-    }
-    mat_acc(x, n_in, w, n_out, out);
-}
-
 impl Grads {
     /// Zero gradients shaped like `mlp`.
     pub fn zeros(mlp: &Mlp) -> Self {
@@ -137,7 +45,7 @@ impl Grads {
     }
 
     /// Add `other` into `self`.
-    fn add(&mut self, other: &Grads) {
+    pub fn add(&mut self, other: &Grads) {
         for (a, b) in self.weights.iter_mut().zip(&other.weights) {
             a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
         }
@@ -147,7 +55,7 @@ impl Grads {
     }
 
     /// Multiply every gradient by `s`.
-    fn scale(&mut self, s: f32) {
+    pub fn scale(&mut self, s: f32) {
         for v in self.weights.iter_mut().chain(self.biases.iter_mut()) {
             v.iter_mut().for_each(|x| *x *= s);
         }
@@ -342,70 +250,10 @@ impl Mlp {
     }
 }
 
-/// Adam (Kingma & Ba) with bias correction, no weight decay.
-#[derive(Debug, Clone)]
-pub struct Adam {
-    /// First-moment estimates.
-    m: Grads,
-    /// Second-moment estimates.
-    v: Grads,
-    /// Steps taken.
-    t: u32,
-    /// β₁.
-    pub beta1: f32,
-    /// β₂.
-    pub beta2: f32,
-    /// ε.
-    pub eps: f32,
-}
-
-impl Adam {
-    /// Fresh moments for `mlp`, standard betas.
-    pub fn new(mlp: &Mlp) -> Self {
-        Self {
-            m: Grads::zeros(mlp),
-            v: Grads::zeros(mlp),
-            t: 0,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-        }
-    }
-
-    /// One update of `mlp` with gradient `g` and learning rate `lr`.
-    pub fn step(&mut self, mlp: &mut Mlp, g: &Grads, lr: f32) {
-        self.t += 1;
-        let (b1, b2) = (self.beta1, self.beta2);
-        let c1 = 1.0 - b1.powi(self.t as i32);
-        let c2 = 1.0 - b2.powi(self.t as i32);
-        let eps = self.eps;
-        let update = |p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]| {
-            for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-                *m = b1 * *m + (1.0 - b1) * g;
-                *v = b2 * *v + (1.0 - b2) * g * g;
-                *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
-            }
-        };
-        for l in 0..mlp.weights.len() {
-            update(
-                &mut mlp.weights[l],
-                &g.weights[l],
-                &mut self.m.weights[l],
-                &mut self.v.weights[l],
-            );
-            update(
-                &mut mlp.biases[l],
-                &g.biases[l],
-                &mut self.m.biases[l],
-                &mut self.v.biases[l],
-            );
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pusht::adam::Adam;
     use rand::Rng;
 
     fn batch(rows: usize, n_in: usize, n_out: usize, seed: u64) -> (Vec<f32>, Vec<f32>) {

@@ -8,13 +8,15 @@
 //! model predicts one 20-wide keypoint observation per step.
 //!
 //! Models: [`oracle::OracleDynamics`] (the simulator itself) and [`model::LearnedDynamics`]
-//! (an MLP trained on demonstrations and simulated pushes; [`mlp`], [`features`], [`data`],
-//! [`train`], [`io`], [`eval`]).
+//! (an MLP trained on demonstrations and simulated pushes; [`mlp`], [`kernels`], [`adam`],
+//! [`features`], [`data`], [`train`], [`io`], [`eval`]).
 
+pub mod adam;
 pub mod data;
 pub mod eval;
 pub mod features;
 pub mod io;
+pub mod kernels;
 pub mod mlp;
 pub mod model;
 pub mod oracle;

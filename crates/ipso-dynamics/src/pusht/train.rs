@@ -3,9 +3,10 @@
 //! rate, and per-epoch progress on stderr.
 
 use super::OBS_DIM;
+use super::adam::Adam;
 use super::data::{SimDataConfig, Transitions, demo_transitions, holdout_split, sim_transitions};
 use super::features::{FeatureKind, Standardizer, encode_input, encode_target};
-use super::mlp::{Adam, Mlp};
+use super::mlp::Mlp;
 use super::model::{FORMAT, LearnedDynamics, ModelConfig};
 use ipso_data::pusht::PushTDataset;
 use ipso_envs::pusht::PushTParams;
