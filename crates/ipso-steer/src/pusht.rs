@@ -99,6 +99,31 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
     }
 }
 
+impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost<D> {
+    fn evaluate(
+        &self,
+        plan_state: &[f64],
+        raw: &[f32],
+        horizon: usize,
+        from: usize,
+    ) -> Vec<EnvCost> {
+        PushTObstacleCost::evaluate(self, plan_state, raw, horizon, from)
+    }
+
+    /// Target points marching outward from the agent's observed position.
+    fn radial_proposals(
+        &self,
+        plan_state: &[f64],
+        spec: &crate::cost::ProposalSpec<'_>,
+        horizon: usize,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Vec<Vec<f32>> {
+        // The agent is the last two values of the current observation.
+        let agent = [plan_state[2 * 20 - 2], plan_state[2 * 20 - 1]];
+        crate::cost::radial_targets(agent, spec, horizon, rng)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,7 +1,7 @@
 //! `ipso eval maze`: run a method on seeded maze trials; results as JSONL (resumable),
 //! timings apart (so results are byte-identical for a seed), a summary, optional pictures.
 
-use super::methods::{MazeMethods, MethodArgs};
+use super::methods::{MethodArgs, MethodSettings, Task};
 use super::run_dir::{check_same_settings, file_fingerprint};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -71,7 +71,7 @@ pub fn controller(
     method: &str,
     policy: &Arc<DiffusionPolicy>,
     obstacles: &[(usize, usize)],
-    settings: &MazeMethods,
+    settings: &MethodSettings,
 ) -> Result<Box<dyn Controller>> {
     let cost = MazeObstacleCost {
         dynamics: MazeDynamics {
@@ -152,7 +152,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             policy.action_dim()
         );
     }
-    let settings = a.settings.resolve()?;
+    let settings = a.settings.resolve(Task::Maze)?;
     controller(&a.method, &policy, &[], &settings)?;
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(

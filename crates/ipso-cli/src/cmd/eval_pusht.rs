@@ -3,9 +3,14 @@
 //! apart, a summary with successes and mean max coverage, GIFs of the first trials.
 
 use super::eval_maze::load_policy;
+use super::methods::{MethodArgs, MethodSettings, Task};
 use super::run_dir::{check_same_settings, file_fingerprint};
 use anyhow::{Context, Result, bail};
 use clap::Args;
+use ipso_dynamics::DynamicsModel;
+use ipso_dynamics::pusht::model::LearnedDynamics;
+use ipso_dynamics::pusht::oracle::OracleDynamics;
+use ipso_envs::pusht::Obstacle;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::maze::{TimingSummary, TrialTiming};
 use ipso_eval::pusht::{
@@ -14,6 +19,10 @@ use ipso_eval::pusht::{
 use ipso_eval::results::{append_jsonl, resume_jsonl};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Controller, PolicyController};
+use ipso_steer::guided::{GuidedController, TargetGuidance};
+use ipso_steer::ipso::{IpsoController, Objective};
+use ipso_steer::phr::PhrController;
+use ipso_steer::pusht::PushTObstacleCost;
 use rayon::prelude::*;
 use serde_json::json;
 use std::path::PathBuf;
@@ -25,9 +34,13 @@ pub struct EvalPushTArgs {
     /// Policy directory (a keypoint PushT policy).
     #[arg(long, default_value = "models/pusht")]
     pub policy: PathBuf,
-    /// Method: `policy` (more come with the PushT planning models).
+    /// Method: `policy`, `planner`, `ipso`, `phr` or `guided`.
     #[arg(long, default_value = "policy")]
     pub method: String,
+    /// Planning model of planner, IPSO and PHR: `full` or `weak` (the shipped keypoint
+    /// models in models/pusht_dynamics/), `oracle` (the simulator), or a model directory.
+    #[arg(long, default_value = "full")]
+    pub model: String,
     /// Number of trials.
     #[arg(long, default_value_t = 60)]
     pub trials: usize,
@@ -53,20 +66,115 @@ pub struct EvalPushTArgs {
     /// Output directory (results.jsonl, timing.jsonl, summary.json, timing.json, methods.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Method settings (PushT defaults: pixel margins and speeds).
+    #[command(flatten)]
+    pub settings: MethodArgs,
 }
 
 /// Methods `ipso eval pusht` knows.
-pub const PUSHT_METHODS: [&str; 1] = ["policy"];
+pub const PUSHT_METHODS: [&str; 5] = ["policy", "planner", "ipso", "phr", "guided"];
 
-/// Build the controller of a PushT method.
-fn pusht_controller(method: &str, policy: &Arc<DiffusionPolicy>) -> Result<Box<dyn Controller>> {
-    match method {
-        "policy" => Ok(Box::new(PolicyController::new(policy.clone()))),
+/// A PushT planning model.
+#[derive(Clone)]
+pub enum PlanningModel {
+    /// A learned keypoint model (shared, so cloning a controller's cost copies no weights).
+    Learned(Arc<LearnedDynamics>),
+    /// The simulator.
+    Oracle(OracleDynamics),
+}
+
+impl PlanningModel {
+    /// `full`, `weak`, `oracle` or a model directory; also returns the file whose fingerprint
+    /// identifies the model (none for the oracle).
+    pub fn load(name: &str) -> Result<(Self, Option<PathBuf>)> {
+        if name == "oracle" {
+            return Ok((Self::Oracle(OracleDynamics::default()), None));
+        }
+        let dir = match name {
+            "full" | "weak" => PathBuf::from("models/pusht_dynamics").join(name),
+            other => PathBuf::from(other),
+        };
+        let m = ipso_dynamics::pusht::io::load(&dir)
+            .with_context(|| format!("cannot load the PushT dynamics model {}", dir.display()))?;
+        Ok((
+            Self::Learned(Arc::new(m)),
+            Some(dir.join("model.safetensors")),
+        ))
+    }
+}
+
+impl DynamicsModel for PlanningModel {
+    fn state_dim(&self) -> usize {
+        match self {
+            Self::Learned(m) => m.state_dim(),
+            Self::Oracle(o) => o.state_dim(),
+        }
+    }
+    fn action_dim(&self) -> usize {
+        match self {
+            Self::Learned(m) => m.action_dim(),
+            Self::Oracle(o) => o.action_dim(),
+        }
+    }
+    fn predicted_dim(&self) -> usize {
+        match self {
+            Self::Learned(m) => m.predicted_dim(),
+            Self::Oracle(o) => o.predicted_dim(),
+        }
+    }
+    fn predict(&self, state: &[f64], actions: &[f32], horizon: usize, out: &mut Vec<f64>) {
+        match self {
+            Self::Learned(m) => m.predict(state, actions, horizon, out),
+            Self::Oracle(o) => o.predict(state, actions, horizon, out),
+        }
+    }
+}
+
+/// Build the controller of a PushT method; planners know only the obstacles.
+fn pusht_controller(
+    method: &str,
+    policy: &Arc<DiffusionPolicy>,
+    model: &PlanningModel,
+    obstacles: &[Obstacle],
+    s: &MethodSettings,
+) -> Result<Box<dyn Controller>> {
+    let params = PushTParams::default();
+    let cost = PushTObstacleCost {
+        dynamics: model.clone(),
+        obstacles: obstacles.to_vec(),
+        agent_radius: params.agent_radius,
+        margin: s.margin,
+    };
+    let ipso = |objective| -> Box<dyn Controller> {
+        Box::new(IpsoController::new(
+            policy.clone(),
+            cost.clone(),
+            s.ipso.clone(),
+            objective,
+        ))
+    };
+    Ok(match method {
+        "policy" => Box::new(PolicyController::new(policy.clone())),
+        "planner" => ipso(Objective::PlannerOnly),
+        "ipso" => ipso(Objective::Ipso),
+        "phr" => Box::new(PhrController::new(
+            policy.clone(),
+            cost.clone(),
+            s.phr_samples,
+        )),
+        "guided" => Box::new(GuidedController::new(
+            policy.clone(),
+            TargetGuidance {
+                obstacles: obstacles.to_vec(),
+                agent_radius: params.agent_radius,
+            },
+            s.guided.clone(),
+        )),
         other => bail!(
             "unknown PushT method `{other}` (available: {})",
             PUSHT_METHODS.join(", ")
         ),
-    }
+    })
 }
 
 /// Run the evaluation and print its summary.
@@ -100,11 +208,13 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
             policy.action_dim()
         );
     }
-    pusht_controller(&a.method, &policy)?;
+    let settings = a.settings.resolve(Task::PushT)?;
+    let (model, model_file) = PlanningModel::load(&a.model)?;
+    pusht_controller(&a.method, &policy, &model, &[], &settings)?;
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
-            "runs/eval/pusht-{}-{}-{}-s{}",
-            a.method, a.obstacles, a.env_seeds, a.seed
+            "runs/eval/pusht-{}-{}-{}-{}-s{}",
+            a.method, a.model, a.obstacles, a.env_seeds, a.seed
         ))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -118,6 +228,9 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
             "seed": a.seed,
             "policy": a.policy.display().to_string(),
             "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
+            "model": a.model,
+            "model_weights_fnv1a": model_file.as_deref().map(file_fingerprint).transpose()?,
+            "settings": settings,
         }),
     )?;
     let results_path = out.join("results.jsonl");
@@ -152,7 +265,9 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
                 .par_iter()
                 .map(|trial| {
                     let mut env = PushT::new(PushTParams::default());
-                    let mut ctrl = pusht_controller(&a.method, &policy)?;
+                    let obstacles: Vec<Obstacle> = trial.obstacle.into_iter().collect();
+                    let mut ctrl =
+                        pusht_controller(&a.method, &policy, &model, &obstacles, &settings)?;
                     let r = run_pusht_trial(&mut env, trial, ctrl.as_mut(), &opts(trial.index))?;
                     Ok((r, env.goal()))
                 })

@@ -1,6 +1,7 @@
-//! The settings of the maze methods (IPSO, Planner, PHR, Guided) as one TOML file
-//! (`--methods FILE`; every key optional, unknown keys rejected), with command-line overrides
-//! for the knobs a sensitivity sweep varies.
+//! The settings of the methods (IPSO, Planner, PHR, Guided) of a task as one TOML file
+//! (`--methods FILE`; every key optional — what it leaves out keeps the task's defaults —
+//! unknown keys rejected), with command-line overrides for the knobs a sensitivity sweep
+//! varies.
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -9,11 +10,12 @@ use ipso_steer::ipso::IpsoConfig;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-/// Settings of every maze method.
+/// Settings of every method of a task.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct MazeMethods {
-    /// Margin (cells) of the smooth obstacle penalty shared by the planners.
+pub struct MethodSettings {
+    /// Margin of the smooth obstacle penalty shared by the planners (task units: maze cells,
+    /// PushT pixels).
     pub margin: f64,
     /// Policy samples PHR ranks.
     pub phr_samples: usize,
@@ -23,14 +25,73 @@ pub struct MazeMethods {
     pub guided: GuidedConfig,
 }
 
-impl Default for MazeMethods {
+impl Default for MethodSettings {
     fn default() -> Self {
+        Self::maze()
+    }
+}
+
+/// Which task's defaults.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Task {
+    /// The 2-D maze (cells; actions are displacements).
+    Maze,
+    /// PushT (pixels; actions are agent targets).
+    PushT,
+}
+
+impl MethodSettings {
+    /// The maze's defaults.
+    pub fn maze() -> Self {
         Self {
             margin: 0.3,
             phr_samples: 10,
             ipso: IpsoConfig::default(),
             guided: GuidedConfig::default(),
         }
+    }
+
+    /// PushT's defaults: pixel margins and proposal speeds typical of the demonstrations.
+    pub fn pusht() -> Self {
+        Self {
+            margin: 10.0,
+            phr_samples: 10,
+            ipso: IpsoConfig {
+                w_margin: 0.1,
+                speeds: vec![8.0, 15.0],
+                noise_std: 3.0,
+                ..IpsoConfig::default()
+            },
+            guided: GuidedConfig {
+                margin: 10.0,
+                ..GuidedConfig::default()
+            },
+        }
+    }
+
+    /// The defaults of `task`.
+    pub fn of(task: Task) -> Self {
+        match task {
+            Task::Maze => Self::maze(),
+            Task::PushT => Self::pusht(),
+        }
+    }
+}
+
+/// Lay the keys of `over` onto `base`, table by table.
+fn merge(base: &mut toml::Value, over: toml::Value) {
+    match (base, over) {
+        (toml::Value::Table(b), toml::Value::Table(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (slot, v) => *slot = v,
     }
 }
 
@@ -50,17 +111,19 @@ pub struct MethodArgs {
 }
 
 impl MethodArgs {
-    /// The settings: the file (or defaults), then the overrides, validated.
-    pub fn resolve(&self) -> Result<MazeMethods> {
-        let mut m = match &self.methods {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("cannot read the methods file {}", path.display()))?;
-                toml::from_str(&text)
-                    .with_context(|| format!("{} is not a valid methods file", path.display()))?
-            }
-            None => MazeMethods::default(),
-        };
+    /// The settings: the task's defaults, the file's keys over them, then the overrides,
+    /// validated.
+    pub fn resolve(&self, task: Task) -> Result<MethodSettings> {
+        let mut m = MethodSettings::of(task);
+        if let Some(path) = &self.methods {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read the methods file {}", path.display()))?;
+            let bad = || format!("{} is not a valid methods file", path.display());
+            let over: toml::Value = toml::from_str(&text).with_context(bad)?;
+            let mut base = toml::Value::try_from(&m).context("settings serialise")?;
+            merge(&mut base, over);
+            m = base.try_into().with_context(bad)?;
+        }
         if let Some(t) = self.t_hat {
             m.ipso.alignment.noise_level = t;
         }
@@ -72,7 +135,7 @@ impl MethodArgs {
     }
 }
 
-impl MazeMethods {
+impl MethodSettings {
     /// Check every setting.
     pub fn validate(&self) -> Result<()> {
         if !(self.margin.is_finite() && self.margin >= 0.0) {
@@ -105,12 +168,21 @@ mod tests {
             t_hat: Some(0.05),
             w_align: None,
         };
-        let m = args.resolve().unwrap();
+        let m = args.resolve(Task::Maze).unwrap();
         assert_eq!(m.phr_samples, 4);
         assert_eq!(m.ipso.w_align, 20.0);
         assert_eq!(m.ipso.cem.iterations, 3);
         assert_eq!(m.ipso.cem.population, 256, "unset keys keep their defaults");
         assert_eq!(m.ipso.alignment.noise_level, 0.05);
+        // Another task keeps its own defaults under the same file.
+        let p = MethodArgs {
+            methods: args.methods.clone(),
+            ..Default::default()
+        }
+        .resolve(Task::PushT)
+        .unwrap();
+        assert_eq!((p.margin, p.ipso.w_align), (10.0, 20.0));
+        assert_eq!(p.ipso.speeds, [8.0, 15.0]);
         for (text, needle) in [
             ("[ipso]\nw_algin = 1.0\n", "w_algin"),
             ("[ipso.cem]\nelites = 0\n", "cem.elites"),
@@ -122,7 +194,7 @@ mod tests {
                 methods: Some(p),
                 ..Default::default()
             }
-            .resolve()
+            .resolve(Task::Maze)
             .unwrap_err();
             assert!(format!("{err:#}").contains(needle), "{err:#}");
         }
@@ -130,7 +202,7 @@ mod tests {
             t_hat: Some(0.0),
             ..Default::default()
         }
-        .resolve()
+        .resolve(Task::Maze)
         .unwrap_err();
         assert!(format!("{err:#}").contains("noise_level"), "{err:#}");
     }

@@ -6,8 +6,5 @@ mod runner;
 mod trials;
 
 pub use gif::write_gif;
-pub use runner::{
-    PLAN_STATE_DIM, PushTRunOptions, PushTTrace, PushTTrialRecord, SceneState, plan_state,
-    run_pusht_trial,
-};
+pub use runner::{PushTRunOptions, PushTTrace, PushTTrialRecord, SceneState, run_pusht_trial};
 pub use trials::{EnvSeeds, PushTTrial, make_pusht_trials};

@@ -3,32 +3,19 @@
 //! 0.95), an obstacle contact, or the step limit (300).
 //!
 //! The planning state handed to controllers (and through them to dynamics models) is
-//! `[obs_{t-1} (20), obs_t (20), agent_vx, agent_vy]`: the last two keypoint observations and
-//! the agent's velocity (px/s), [`PLAN_STATE_DIM`] floats.
+//! [`ipso_dynamics::pusht::planning_state`]: the last two keypoint observations and the agent's
+//! velocity (px/s).
 
 use super::trials::PushTTrial;
 use crate::maze::ReplanTime;
 use crate::seeds::trial_rng;
+use ipso_dynamics::pusht::planning_state;
 use ipso_envs::Violation;
-use ipso_envs::pusht::keypoints::KEYPOINT_OBS_DIM;
 use ipso_envs::pusht::{Obstacle, Pose, PushT};
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
-
-/// Width of the PushT planning state.
-pub const PLAN_STATE_DIM: usize = 2 * KEYPOINT_OBS_DIM + 2;
-
-/// The planning state from the previous and current keypoint observations and the agent
-/// velocity.
-pub fn plan_state(prev: &[f64], now: &[f64], agent_vel: [f64; 2]) -> Vec<f64> {
-    let mut s = Vec::with_capacity(PLAN_STATE_DIM);
-    s.extend_from_slice(prev);
-    s.extend_from_slice(now);
-    s.extend_from_slice(&agent_vel);
-    s
-}
 
 /// How to run trials.
 #[derive(Debug, Clone, PartialEq)]
@@ -124,7 +111,7 @@ pub fn run_pusht_trial(
     while outcome.is_none() && !env.truncated() {
         let n = history.len();
         let flat: Vec<f32> = history[n - to..].iter().flat_map(|o| f32s(o)).collect();
-        let state = plan_state(&history[n - 2], &history[n - 1], env.agent().1);
+        let state = planning_state(&history[n - 2], &history[n - 1], env.agent().1);
         let call = Instant::now();
         let decision = controller.decide(Context {
             obs_history: &flat,
