@@ -80,7 +80,7 @@ pub enum PlanningModel {
     /// A learned keypoint model (shared, so cloning a controller's cost copies no weights).
     Learned(Arc<LearnedDynamics>),
     /// The simulator.
-    Oracle(OracleDynamics),
+    Oracle(Arc<OracleDynamics>),
 }
 
 impl PlanningModel {
@@ -88,7 +88,7 @@ impl PlanningModel {
     /// identifies the model (none for the oracle).
     pub fn load(name: &str) -> Result<(Self, Option<PathBuf>)> {
         if name == "oracle" {
-            return Ok((Self::Oracle(OracleDynamics::default()), None));
+            return Ok((Self::Oracle(Arc::new(OracleDynamics::default())), None));
         }
         let dir = match name {
             "full" | "weak" => PathBuf::from("models/pusht_dynamics").join(name),
