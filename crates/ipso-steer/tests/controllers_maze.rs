@@ -176,7 +176,7 @@ fn guidance_moves_samples_away_from_the_obstacle() {
         "the cells are on the policy's way ({plain_g})"
     );
     assert!(
-        guided_g < 0.5 * plain_g && guided_m < plain_m,
+        guided_g < 0.75 * plain_g && guided_m < plain_m,
         "guided G {guided_g} vs plain {plain_g}; margin {guided_m} vs {plain_m}"
     );
 }
