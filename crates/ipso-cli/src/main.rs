@@ -54,6 +54,8 @@ enum EvalCommand {
 enum TableCommand {
     /// The maze row.
     Maze(cmd::table::TableMazeArgs),
+    /// The PushT row, with the model-error and oracle rows.
+    Pusht(cmd::table_pusht::TablePushTArgs),
 }
 
 fn main() {
@@ -71,6 +73,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Eval(EvalCommand::Maze(a)) => cmd::eval_maze::run(a),
         Command::Eval(EvalCommand::Pusht(a)) => cmd::eval_pusht::run(a),
         Command::Table(TableCommand::Maze(a)) => cmd::table::run(a),
+        Command::Table(TableCommand::Pusht(a)) => cmd::table_pusht::run(a),
         Command::Train(a) => cmd::train::run(a),
         Command::Replay(r) => cmd::replay::run(r),
         Command::Bench(b) => cmd::bench::run(b),

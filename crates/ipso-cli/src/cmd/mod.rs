@@ -13,4 +13,5 @@ pub mod methods;
 pub mod replay;
 pub mod run_dir;
 pub mod table;
+pub mod table_pusht;
 pub mod train;
