@@ -9,7 +9,11 @@ DIR/model.safetensors into the module and compares with DIR/unet_io.safetensors.
 
     python bench/torch_unet.py [--configs small,large] [--batches 1,64,256,1024]
         [--module auto|lerobot|ours] [--check crates/ipso-policy/tests/fixtures/lerobot_tiny]
-        [--out F]
+        [--unet '{"action_dim": 2, "horizon": 16, ...}'] [--out F]
+
+`--unet` takes the fields of ipso's `UnetConfig` as JSON (action_dim, horizon, cond_dim,
+down_dims, kernel_size, n_groups, step_embed_dim) and times that one network instead of the
+named configs (`ipso bench policy --torch-python` uses it).
 
 LeRobot (pip `lerobot`) imports only with several of its dependencies installed (datasets,
 accelerate, imageio, deepdiff, av, diffusers, einops, torchvision, draccus).
@@ -184,6 +188,7 @@ def main():
     ap.add_argument("--check", default=None)
     ap.add_argument("--out", default=None)
     ap.add_argument("--module", choices=["auto", "lerobot", "ours"], default="auto")
+    ap.add_argument("--unet", default=None, help="UnetConfig fields as JSON (one custom config)")
     a = ap.parse_args()
     global MODULE
     MODULE = a.module
@@ -192,11 +197,18 @@ def main():
     report = {"impl": "pytorch", "torch": torch.__version__, "threads": torch.get_num_threads()}
     if a.check:
         report["check"] = check(a.check)
-    horizon, action_dim, cond_dim = 16, 2, 40
+    named = {"small": [64, 128, 256], "large": [256, 512, 1024]}
+    base = {"action_dim": 2, "horizon": 16, "cond_dim": 40, "kernel_size": 5, "n_groups": 8,
+            "step_embed_dim": 128}
+    if a.unet:
+        configs = [("custom", {**base, **json.loads(a.unet)})]
+    else:
+        configs = [(n, {**base, "down_dims": named[n]}) for n in a.configs.split(",")]
     rows = []
-    for name in a.configs.split(","):
-        down = {"small": [64, 128, 256], "large": [256, 512, 1024]}[name]
-        net, which = make(action_dim, cond_dim, down, 5, 8, 128, horizon)
+    for name, u in configs:
+        horizon, action_dim, cond_dim = u["horizon"], u["action_dim"], u["cond_dim"]
+        net, which = make(action_dim, cond_dim, u["down_dims"], u["kernel_size"], u["n_groups"],
+                          u["step_embed_dim"], horizon)
         params = sum(p.numel() for p in net.parameters())
         for b in [int(s) for s in a.batches.split(",")]:
             x = torch.randn(b, horizon, action_dim)

@@ -1,8 +1,13 @@
 //! `ipso bench policy`: U-Net forward (burn reference path and fast path) at several batch
 //! sizes, DDIM-10 sampling at B = 1, and one training step (forward, backward, AdamW + EMA) with
 //! burn autodiff and with the fast hand-written backward pass, medians over repeated runs,
-//! printed and written as JSON. Nothing is asserted on time.
+//! printed and written as JSON; with `--torch-python` (or `IPSO_TORCH_PYTHON`), the PyTorch
+//! baseline (`bench/torch_unet.py`) for the same config in the same run, and the fast/torch
+//! ratios. Nothing is asserted on time.
 
+use super::bench_torch::{
+    TORCH_PYTHON_ENV, TorchNumbers, omp_wait_policy, resolve_python, run_torch,
+};
 use anyhow::{Context, Result};
 use burn::tensor::{Device, Tensor, TensorData};
 use clap::Args;
@@ -41,6 +46,12 @@ pub struct BenchPolicyArgs {
     /// JSON output file.
     #[arg(long, default_value = "bench/results/policy.json")]
     pub out: PathBuf,
+    /// Python with torch for the PyTorch baseline (default: $IPSO_TORCH_PYTHON; else skipped).
+    #[arg(long)]
+    pub torch_python: Option<PathBuf>,
+    /// The PyTorch baseline script.
+    #[arg(long, default_value = "bench/torch_unet.py")]
+    pub torch_script: PathBuf,
 }
 
 fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
@@ -147,6 +158,60 @@ fn fast_train_step_ms(cfg: &UnetConfig, batch: usize, repeats: usize) -> Result<
     Ok((total, pack[pack.len() / 2]))
 }
 
+/// Print the side-by-side table of fast, burn and torch medians with fast/torch ratios.
+fn summary(
+    n: &TorchNumbers,
+    params: usize,
+    threads: usize,
+    forward: &[serde_json::Value],
+    train_batch: usize,
+    fast_train: f64,
+    burn_train: f64,
+) {
+    let same = if n.params == params {
+        "same"
+    } else {
+        "DIFFERENT"
+    };
+    eprintln!(
+        "torch {} ({}), {} threads, {} parameters vs ipso {params} ({same}), ipso {threads} threads",
+        n.version, n.module, n.threads, n.params
+    );
+    let ms = |v: Option<f64>| v.map_or("-".to_string(), |t| format!("{t:.2}"));
+    eprintln!(
+        "{:>14} {:>10} {:>10} {:>10} {:>10}",
+        "ms", "fast", "burn", "torch", "fast/torch"
+    );
+    for row in forward {
+        let b = row["batch"].as_u64().unwrap_or(0) as usize;
+        let fast = row["fast_ms"].as_f64();
+        let tt = n.forward_ms(b);
+        let ratio = fast.zip(tt).map(|(f, t)| format!("{:.2}x", f / t));
+        eprintln!(
+            "{:>14} {:>10} {:>10} {:>10} {:>10}",
+            format!("forward B={b}"),
+            ms(fast),
+            ms(row["burn_ms"].as_f64()),
+            ms(tt),
+            ratio.unwrap_or("-".into())
+        );
+    }
+    let tt = n.train.filter(|(b, _)| *b == train_batch).map(|t| t.1);
+    eprintln!(
+        "{:>14} {:>10} {:>10} {:>10} {:>10}",
+        format!("train B={train_batch}"),
+        ms(Some(fast_train)),
+        ms(Some(burn_train)),
+        ms(tt),
+        tt.map_or("-".into(), |t| format!("{:.2}x", fast_train / t))
+    );
+    eprintln!(
+        "(train: fast = repack + forward + backward + AdamW + EMA; torch = forward + backward + \
+         AdamW; torch ran with OMP_WAIT_POLICY={})",
+        omp_wait_policy()
+    );
+}
+
 /// Run the policy benchmark.
 pub fn run(a: BenchPolicyArgs) -> Result<()> {
     let text = std::fs::read_to_string(&a.config)
@@ -203,6 +268,40 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
         a.train_batch,
         train / fast_train
     );
+    let torch = match resolve_python(a.torch_python.clone()) {
+        None => {
+            eprintln!("torch baseline skipped: pass --torch-python PATH or set {TORCH_PYTHON_ENV}");
+            None
+        }
+        Some(py) => {
+            eprintln!("running the PyTorch baseline ({}) ...", py.display());
+            match run_torch(
+                &py,
+                &a.torch_script,
+                &cfg,
+                &a.batches,
+                a.train_batch,
+                threads,
+            ) {
+                Ok(n) => Some(n),
+                Err(e) => {
+                    eprintln!("torch baseline unavailable: {e}");
+                    None
+                }
+            }
+        }
+    };
+    if let Some(n) = &torch {
+        summary(
+            n,
+            params,
+            threads,
+            &forward,
+            a.train_batch,
+            fast_train,
+            train,
+        );
+    }
     let report = json!({
         "config": cfg,
         "parameters": params,
@@ -217,7 +316,17 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
             "fast_ms": fast_train,
             "fast_pack_ms": pack,
             "burn_over_fast": train / fast_train,
+            "torch_ms": torch.as_ref().and_then(|n| n.train.map(|t| t.1)),
         },
+        "torch": torch.as_ref().map(|n| json!({
+            "module": n.module,
+            "version": n.version,
+            "threads": n.threads,
+            "parameters": n.params,
+            "forward": n.forward.iter().map(|(b, t)| json!({"batch": b, "ms": t})).collect::<Vec<_>>(),
+            "train_step_ms": n.train.map(|t| t.1),
+            "omp_wait_policy": omp_wait_policy(),
+        })),
     });
     if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bench_policy;
 pub mod bench_pusht;
+pub mod bench_torch;
 pub mod collect;
 pub mod datasets;
 pub mod demo;
