@@ -2,7 +2,10 @@
 //! JSON (medians over repeats).
 //!
 //! `cargo bench -p ipso-policy --bench fast_unet -- [--configs small,large] [--batches 1,64,256]
-//! [--seconds 1.5] [--out FILE]`
+//! [--seconds 1.5] [--train B] [--out FILE]`
+//!
+//! With `--train B`, also times `loss_and_grads` (the fast training step without the optimiser)
+//! at batch B; `--batches ""` skips the forwards (e.g. to profile the training step alone).
 
 use std::time::Instant;
 
@@ -43,6 +46,7 @@ fn main() {
     let batches: Vec<usize> = arg("--batches")
         .unwrap_or_else(|| "1,64,256,1024".into())
         .split(',')
+        .filter(|s| !s.trim().is_empty())
         .map(|s| {
             s.trim()
                 .parse()
@@ -50,6 +54,7 @@ fn main() {
         })
         .collect();
     let budget: f64 = arg("--seconds").map_or(1.5, |s| s.parse().expect("--seconds: a number"));
+    let train: Option<usize> = arg("--train").map(|s| s.parse().expect("--train: an integer"));
     let mut rows = Vec::new();
     for name in configs.split(',') {
         let down_dims = match name {
@@ -69,6 +74,29 @@ fn main() {
             .map(|(_, s)| s.iter().product::<usize>())
             .sum();
         let per = cfg.horizon * cfg.action_dim;
+        if let Some(b) = train {
+            let x: Vec<f32> = (0..b * per)
+                .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+                .collect();
+            let eps: Vec<f32> = (0..b * per)
+                .map(|i| ((i * 11 % 23) as f32 / 11.0) - 1.0)
+                .collect();
+            let cond: Vec<f32> = (0..b * cfg.cond_dim)
+                .map(|i| ((i * 13 % 29) as f32 / 14.0) - 1.0)
+                .collect();
+            let ts: Vec<f32> = (0..b).map(|i| (i % 100) as f32).collect();
+            let (s, reps) = time(budget, || {
+                std::hint::black_box(net.loss_and_grads(&x, &ts, &cond, &eps).expect("grads"));
+            });
+            eprintln!(
+                "{name} B={b}: loss_and_grads {:.3} ms ({reps} reps)",
+                s * 1e3
+            );
+            rows.push(format!(
+                "{{\"config\":\"{name}\",\"params\":{params},\"batch\":{b},\"loss_and_grads_ms\":{:.4},\"reps\":{reps}}}",
+                s * 1e3
+            ));
+        }
         for &b in &batches {
             let sample: Vec<f32> = (0..b * per)
                 .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)

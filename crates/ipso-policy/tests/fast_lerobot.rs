@@ -100,7 +100,7 @@ fn batched_equals_per_sample_and_shared() {
     let cfg = config();
     let net = FastUnet::from_safetensors_file(&cfg, fixture("model.safetensors")).unwrap();
     let per = cfg.horizon * cfg.action_dim;
-    let nb = 7;
+    let nb = 20; // at least conv::GROUP_MIN: the batched pass runs position groups
     let mut state = 12345u64;
     let mut rnd = || {
         state = state

@@ -24,6 +24,7 @@ const SPLIT_WORK: usize = 1 << 20;
 struct Lane([f32; NR]);
 
 /// A linear map `y = x W + b` with `W` of shape (K, N), packed for the micro-kernel.
+#[derive(Default)]
 pub(crate) struct PackedLinear {
     k: usize,
     n: usize,
@@ -62,6 +63,25 @@ impl PackedLinear {
             bias: b,
             t: OnceLock::new(),
         }
+    }
+
+    /// Repack in place (zero bias, buffers reused) with `W[p] = src[offs[p] .. + n]`: the rows
+    /// of a row-major matrix, e.g. ∂Y as the right operand of ∂W = colᵀ · ∂Y.
+    pub(crate) fn repack_rows(&mut self, src: &[f32], offs: &[usize], n: usize) {
+        let k = offs.len();
+        let np = n.div_ceil(NR);
+        self.panels.clear();
+        self.panels.resize(np * k, Lane([0.0; NR]));
+        for (p, &o) in offs.iter().enumerate() {
+            let row = &src[o..o + n];
+            for (jp, chunk) in row.chunks(NR).enumerate() {
+                self.panels[jp * k + p].0[..chunk.len()].copy_from_slice(chunk);
+            }
+        }
+        self.bias.clear();
+        self.bias.resize(np, Lane([0.0; NR]));
+        (self.k, self.n) = (k, n);
+        self.t = OnceLock::new();
     }
 
     /// Input width K.
@@ -104,7 +124,24 @@ impl PackedLinear {
         c_offs: &[usize],
         split: bool,
     ) {
-        self.run_impl(a, a_offs, c, c_offs, split, false)
+        self.run_impl(a, a_offs, c, c_offs, split, false, 0..self.k, None)
+    }
+
+    /// As [`PackedLinear::run`] with only rows `ks` of W (A columns `ks`, the rest taken as
+    /// zero; `a_offs` still name each A row's column 0), and, with `cols = Some(range)`, only the
+    /// weight panels `range` (output columns `16·range`, the others left untouched).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn run_part(
+        &self,
+        a: &[f32],
+        a_offs: &[usize],
+        c: &mut [f32],
+        c_offs: &[usize],
+        split: bool,
+        ks: std::ops::Range<usize>,
+        cols: Option<std::ops::Range<usize>>,
+    ) {
+        self.run_impl(a, a_offs, c, c_offs, split, false, ks, cols)
     }
 
     /// As [`PackedLinear::run`] but `c[c_offs[i] .. + N] += a[a_offs[i] .. + K] · W` (no bias).
@@ -116,9 +153,23 @@ impl PackedLinear {
         c_offs: &[usize],
         split: bool,
     ) {
-        self.run_impl(a, a_offs, c, c_offs, split, true)
+        self.run_impl(a, a_offs, c, c_offs, split, true, 0..self.k, None)
     }
 
+    /// As [`PackedLinear::run_accumulate`] with only rows `ks` of W (see [`Self::run_part`]).
+    pub(crate) fn run_accumulate_part(
+        &self,
+        a: &[f32],
+        a_offs: &[usize],
+        c: &mut [f32],
+        c_offs: &[usize],
+        split: bool,
+        ks: std::ops::Range<usize>,
+    ) {
+        self.run_impl(a, a_offs, c, c_offs, split, true, ks, None)
+    }
+
+    #[allow(clippy::too_many_arguments)]
     fn run_impl(
         &self,
         a: &[f32],
@@ -127,53 +178,69 @@ impl PackedLinear {
         c_offs: &[usize],
         split: bool,
         acc: bool,
+        ks: std::ops::Range<usize>,
+        cols: Option<std::ops::Range<usize>>,
     ) {
+        let np = self.n.div_ceil(NR);
+        let cols = cols.unwrap_or(0..np);
+        assert!(
+            ks.start <= ks.end && ks.end <= self.k,
+            "K range out of bounds"
+        );
+        assert!(
+            cols.start <= cols.end && cols.end <= np,
+            "panel range out of bounds"
+        );
         let m = a_offs.len();
         assert_eq!(m, c_offs.len(), "row tables differ in length");
         assert!(
-            a_offs.iter().all(|&o| o + self.k <= a.len()),
+            a_offs.iter().all(|&o| o + ks.end <= a.len()),
             "A row out of bounds"
         );
         assert!(
             c_offs.iter().all(|&o| o + self.n <= c.len()),
             "C row out of bounds"
         );
-        if m == 0 || self.n == 0 {
+        let kl = ks.end - ks.start;
+        if m == 0 || cols.is_empty() {
             return;
         }
-        if self.k == 0 {
+        if kl == 0 {
             if acc {
                 return;
             }
             for &o in c_offs {
-                for j in 0..self.n {
+                for j in cols.start * NR..(cols.end * NR).min(self.n) {
                     c[o + j] = self.bias[j / NR].0[j % NR];
                 }
             }
             return;
         }
-        let np = self.n.div_ceil(NR);
         let out = OutPtr(c.as_mut_ptr());
-        if split && np >= 2 && m * self.k * self.n >= SPLIT_WORK {
-            let half = np / 2;
+        let width = cols.len();
+        if split && width >= 2 && m * kl * width * NR >= SPLIT_WORK {
+            let half = cols.start + width / 2;
+            let (k0, k1) = (ks.clone(), ks);
             // SAFETY (both tasks): the row offsets were bounds-checked above; the two tasks write
-            // disjoint column ranges (panels [0, half) and [half, np)) of the same rows, and
-            // nothing else touches `c` until both return.
+            // disjoint column ranges (panels [start, half) and [half, end)) of the same rows,
+            // and nothing else touches `c` until both return.
             rayon::join(
-                || unsafe { self.panels_range(0..half, a, a_offs, out, c_offs, acc) },
-                || unsafe { self.panels_range(half..np, a, a_offs, out, c_offs, acc) },
+                || unsafe { self.panels_range(cols.start..half, a, a_offs, out, c_offs, acc, k0) },
+                || unsafe { self.panels_range(half..cols.end, a, a_offs, out, c_offs, acc, k1) },
             );
         } else {
             // SAFETY: as above, one task owning all columns.
-            unsafe { self.panels_range(0..np, a, a_offs, out, c_offs, acc) };
+            unsafe { self.panels_range(cols, a, a_offs, out, c_offs, acc, ks) };
         }
     }
 
-    /// The product for weight panels `panels` (columns `16·panels`); with `acc`, added to C.
+    /// The product for weight panels `panels` (columns `16·panels`) over W rows `ks`; with
+    /// `acc`, added to C.
     ///
     /// # Safety
-    /// Every `a_offs[i] + K <= a.len()` and `c_offs[i] + N` is within the buffer `out` points
-    /// to; output rows do not overlap; no one else accesses these columns meanwhile.
+    /// Every `a_offs[i] + ks.end <= a.len()` and `c_offs[i] + N` is within the buffer `out`
+    /// points to; output rows do not overlap; no one else accesses these columns meanwhile.
+    #[allow(clippy::too_many_arguments)]
     unsafe fn panels_range(
         &self,
         panels: std::ops::Range<usize>,
@@ -182,19 +249,20 @@ impl PackedLinear {
         out: OutPtr,
         c_offs: &[usize],
         acc: bool,
+        ks: std::ops::Range<usize>,
     ) {
         let m = a_offs.len();
         let kern = kernel::select();
         let ap = a.as_ptr();
         let cp = out.0;
         let mut scratch = [[0.0f32; NR]; MR];
-        for pc in (0..self.k).step_by(KC) {
-            let kc = KC.min(self.k - pc);
+        for pc in ks.clone().step_by(KC) {
+            let kc = KC.min(ks.end - pc);
             for ic in (0..m).step_by(MC) {
                 let mc = MC.min(m - ic);
                 for jp in panels.clone() {
                     let b = self.panels[jp * self.k + pc].0.as_ptr();
-                    let init = if pc == 0 && !acc {
+                    let init = if pc == ks.start && !acc {
                         Init::Bias(self.bias[jp].0.as_ptr())
                     } else {
                         Init::Accumulate
@@ -295,26 +363,57 @@ mod tests {
         }
     }
 
+    /// Median seconds of `f` over `reps` runs.
+    fn median_s(reps: usize, mut f: impl FnMut()) -> f64 {
+        f();
+        let mut t: Vec<f64> = (0..reps)
+            .map(|_| {
+                let s = std::time::Instant::now();
+                f();
+                s.elapsed().as_secs_f64()
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        t[reps / 2]
+    }
+
+    /// GFLOP/s on the small U-Net's shapes (64-sample chunk, one thread), next to the FMA peak.
+    /// `(m, c_in, taps, n)`: rows of a `taps`-tap convolution over `c_in` channels (overlapping
+    /// A rows, as in `conv.rs`); taps = 1 with c_in = K models the backward's distinct rows.
+    ///
     /// `cargo test --release -p ipso-policy --lib gemm_rate -- --ignored --nocapture`
     #[test]
     #[ignore]
     fn gemm_rate() {
-        let (m, k, n) = (1024, 1280, 256);
-        let a = vec![0.5f32; m * k];
-        let lin = PackedLinear::new(k, n, |p, j| ((p + j) % 7) as f32, &vec![0.0; n]);
-        let ao: Vec<usize> = (0..m).map(|i| i * k).collect();
-        let co: Vec<usize> = (0..m).map(|i| i * n).collect();
-        let mut c = vec![0.0f32; m * n];
-        for _ in 0..3 {
-            let t = std::time::Instant::now();
-            for _ in 0..20 {
-                lin.run(&a, &ao, &mut c, &co, false);
-            }
-            let s = t.elapsed().as_secs_f64() / 20.0;
+        let peak = super::super::kernel::fma_peak_gflops();
+        println!("FMA peak (12 independent ymm FMA chains): {peak:.1} GFLOP/s");
+        let shapes: [(&str, usize, usize, usize, usize); 9] = [
+            ("conv T16 64->64", 1024, 64, 5, 64),
+            ("conv T8 128->128", 512, 128, 5, 128),
+            ("conv T4 256->256", 256, 256, 5, 256),
+            ("conv T4 512->128", 256, 512, 5, 128),
+            ("conv T16 2->64", 1024, 2, 5, 64),
+            ("dW T4 (K=1280)", 1280, 256, 1, 256),
+            ("dW T16 (K=320)", 320, 1024, 1, 64),
+            ("dX T4 (N=1280)", 256, 256, 1, 1280),
+            ("dX T16 (N=320)", 1024, 64, 1, 320),
+        ];
+        for (name, m, c_in, taps, n) in shapes {
+            let k = c_in * taps;
+            let stride = if taps == 1 { k } else { c_in };
+            let a: Vec<f32> = (0..(m + taps) * stride)
+                .map(|i| (i % 17) as f32 * 0.01)
+                .collect();
+            let lin = PackedLinear::new(k, n, |p, j| ((p + j) % 7) as f32, &vec![0.0; n]);
+            let ao: Vec<usize> = (0..m).map(|i| i * stride).collect();
+            let co: Vec<usize> = (0..m).map(|i| i * n).collect();
+            let mut c = vec![0.0f32; m * n];
+            let s = median_s(15, || lin.run(&a, &ao, &mut c, &co, false));
+            let gf = 2.0 * (m * k * n) as f64 / s / 1e9;
             println!(
-                "{m}x{k}x{n}: {:.2} ms, {:.1} GFLOP/s",
+                "{name:18} M={m:5} K={k:5} N={n:5}: {:8.3} ms {gf:6.1} GFLOP/s ({:.0}% of peak)",
                 s * 1e3,
-                2.0 * (m * k * n) as f64 / s / 1e9
+                100.0 * gf / peak
             );
         }
     }

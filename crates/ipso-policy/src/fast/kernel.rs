@@ -75,6 +75,28 @@ unsafe fn portable(kc: usize, a: &[*const f32; MR], b: *const f32, c: &[*mut f32
     }
 }
 
+/// GFLOP/s of 12 independent chains of 8-wide FMAs (the core's FMA throughput), for reports.
+#[cfg(test)]
+pub(crate) fn fma_peak_gflops() -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            let n = 4_000_000;
+            let best = (0..7)
+                .map(|_| {
+                    let t = std::time::Instant::now();
+                    // SAFETY: AVX2 and FMA were detected above.
+                    std::hint::black_box(unsafe { avx2::fma_chains(n) });
+                    t.elapsed().as_secs_f64()
+                })
+                .fold(f64::INFINITY, f64::min);
+            return (n * 12 * 16) as f64 / best / 1e9;
+        }
+    }
+    f64::NAN
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::{Init, MR, NR};
@@ -156,5 +178,27 @@ mod avx2 {
             _mm256_storeu_ps(c[5], c50);
             _mm256_storeu_ps(c[5].add(8), c51);
         }
+    }
+
+    /// `n` rounds of 12 independent FMAs (see [`super::fma_peak_gflops`]).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[cfg(test)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn fma_chains(n: usize) -> f32 {
+        let mut acc = [_mm256_setzero_ps(); 12];
+        let x = _mm256_set1_ps(std::hint::black_box(0.999_999));
+        let y = _mm256_set1_ps(std::hint::black_box(1e-6));
+        for _ in 0..std::hint::black_box(n) {
+            for v in acc.iter_mut() {
+                *v = _mm256_fmadd_ps(x, *v, y);
+            }
+        }
+        let mut s = _mm256_setzero_ps();
+        for v in acc {
+            s = _mm256_add_ps(s, v);
+        }
+        _mm256_cvtss_f32(s)
     }
 }
