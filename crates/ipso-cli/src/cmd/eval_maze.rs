@@ -2,13 +2,13 @@
 //! timings apart (so results are byte-identical for a seed), a summary, optional pictures.
 
 use super::methods::{MethodArgs, MethodSettings, Task};
-use super::run_dir::{check_same_settings, file_fingerprint};
+use super::run_dir::{check_same_settings, file_fingerprint, write_summaries};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams, ObstacleSet};
 use ipso_eval::maze::{
-    MazeRunOptions, TimingSummary, TrialPath, TrialRecord, TrialTiming, TrialTrace, make_trials,
+    MazeRunOptions, TrialPath, TrialRecord, TrialTiming, TrialTrace, make_trials,
     obstacle_on_policy_path, run_maze_trial,
 };
 use ipso_eval::results::{append_jsonl, resume_jsonl};
@@ -266,15 +266,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         "mean_steps": done.iter().map(|r| r.steps as f64).sum::<f64>() / done.len().max(1) as f64,
         "policy": a.policy.display().to_string(),
     });
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?,
-    )?;
-    let timing = TimingSummary::of(&timings);
-    std::fs::write(
-        out.join("timing.json"),
-        serde_json::to_string_pretty(&timing)?,
-    )?;
+    let timing = write_summaries(&out, &summary, &timings)?;
     eprintln!(
         "{successes}/{} successes; {:.1} s of trials; median planner call {}; results in {}",
         done.len(),

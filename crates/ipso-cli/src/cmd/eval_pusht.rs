@@ -4,7 +4,7 @@
 
 use super::eval_maze::load_policy;
 use super::methods::{MethodArgs, MethodSettings, Task};
-use super::run_dir::{check_same_settings, file_fingerprint};
+use super::run_dir::{check_same_settings, file_fingerprint, write_summaries};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_dynamics::DynamicsModel;
@@ -12,7 +12,7 @@ use ipso_dynamics::pusht::model::LearnedDynamics;
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::Obstacle;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
-use ipso_eval::maze::{TimingSummary, TrialTiming};
+use ipso_eval::maze::TrialTiming;
 use ipso_eval::pusht::{
     EnvSeeds, PushTRunOptions, PushTTrialRecord, make_pusht_trials, run_pusht_trial, write_gif,
 };
@@ -334,15 +334,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "mean_steps": done.iter().map(|r| r.steps as f64).sum::<f64>() / n,
         "policy": a.policy.display().to_string(),
     });
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?,
-    )?;
-    let timing = TimingSummary::of(&timings);
-    std::fs::write(
-        out.join("timing.json"),
-        serde_json::to_string_pretty(&timing)?,
-    )?;
+    let timing = write_summaries(&out, &summary, &timings)?;
     eprintln!(
         "{successes}/{} successes, mean max coverage {:.3}; {:.1} s of trials; results in {}",
         done.len(),

@@ -32,3 +32,74 @@ pub fn check_same_settings(out: &Path, identity: &serde_json::Value) -> Result<(
     std::fs::write(&path, serde_json::to_string_pretty(identity)?)
         .with_context(|| format!("cannot write {}", path.display()))
 }
+
+/// Write `summary.json` and `timing.json` (the wall-time summary of `timings`) into `out`;
+/// returns the timing summary.
+pub fn write_summaries(
+    out: &Path,
+    summary: &serde_json::Value,
+    timings: &[ipso_eval::maze::TrialTiming],
+) -> Result<ipso_eval::maze::TimingSummary> {
+    let write = |name: &str, text: String| {
+        let path = out.join(name);
+        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
+    };
+    write("summary.json", serde_json::to_string_pretty(summary)?)?;
+    let timing = ipso_eval::maze::TimingSummary::of(timings);
+    write("timing.json", serde_json::to_string_pretty(&timing)?)?;
+    Ok(timing)
+}
+
+/// A results table as markdown: a header row of columns, then our row and the paper's.
+pub fn markdown_table(title: &str, columns: &[&str], cells: &[serde_json::Value]) -> String {
+    let row = |f: &dyn Fn(&serde_json::Value) -> String| -> String {
+        cells.iter().map(f).collect::<Vec<_>>().join(" | ")
+    };
+    format!(
+        "| {title} | {} |\n|---|{}\n| ours | {} |\n| paper | {} |\n",
+        columns.join(" | "),
+        "---|".repeat(columns.len()),
+        row(&|c| format!("{}/{}", c["successes"], c["trials"])),
+        row(&|c| c["paper"].as_str().unwrap_or("-").to_string()),
+    )
+}
+
+/// Write `table.md` and `table.json` (`{"task", "seed", "rows"}`) into `out` and print the
+/// markdown.
+pub fn write_table(
+    out: &Path,
+    task: &str,
+    seed: u64,
+    md: &str,
+    cells: &[serde_json::Value],
+) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    std::fs::write(out.join("table.md"), md)?;
+    std::fs::write(
+        out.join("table.json"),
+        serde_json::to_string_pretty(
+            &serde_json::json!({"task": task, "seed": seed, "rows": cells}),
+        )?,
+    )?;
+    println!("{md}");
+    eprintln!("written to {}", out.join("table.md").display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn markdown_table_puts_ours_under_the_columns_and_the_paper_below() {
+        let cells = [
+            serde_json::json!({"successes": 9, "trials": 33, "paper": "25/33"}),
+            serde_json::json!({"successes": 0, "trials": 33}),
+        ];
+        let md = markdown_table("maze (seed 0)", &["IPSO", "Oracle"], &cells);
+        assert_eq!(
+            md,
+            "| maze (seed 0) | IPSO | Oracle |\n|---|---|---|\n| ours | 9/33 | 0/33 |\n| paper | 25/33 | - |\n"
+        );
+    }
+}

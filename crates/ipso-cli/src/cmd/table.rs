@@ -4,6 +4,7 @@
 
 use super::eval_maze::{EvalMazeArgs, evaluate};
 use super::methods::MethodArgs;
+use super::run_dir::{markdown_table, write_table};
 use anyhow::{Context, Result};
 use clap::Args;
 use ipso_envs::maze::{MazeLayout, save_image_png};
@@ -84,30 +85,8 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
         }));
     }
     let header: Vec<&str> = ROWS.iter().map(|r| r.0).collect();
-    let ours: Vec<String> = cells
-        .iter()
-        .map(|c| format!("{}/{}", c["successes"], c["trials"]))
-        .collect();
-    let paper: Vec<String> = cells
-        .iter()
-        .map(|c| c["paper"].as_str().unwrap_or("").to_string())
-        .collect();
-    let md = format!(
-        "| maze (seed {}) | {} |\n|---|{}\n| ours | {} |\n| paper | {} |\n",
-        a.seed,
-        header.join(" | "),
-        "---|".repeat(header.len()),
-        ours.join(" | "),
-        paper.join(" | ")
-    );
-    std::fs::create_dir_all(&out)?;
-    std::fs::write(out.join("table.md"), &md)?;
-    std::fs::write(
-        out.join("table.json"),
-        serde_json::to_string_pretty(&json!({"task": "maze", "seed": a.seed, "rows": cells}))?,
-    )?;
-    println!("{md}");
-    eprintln!("written to {}", out.join("table.md").display());
+    let md = markdown_table(&format!("maze (seed {})", a.seed), &header, &cells);
+    write_table(&out, "maze", a.seed, &md, &cells)?;
     report_timing(&out)?;
     if let Some(dir) = &a.render {
         let layout = MazeLayout::named_or_file(&a.layout)?;

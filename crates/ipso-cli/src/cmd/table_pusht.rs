@@ -5,6 +5,7 @@
 
 use super::eval_pusht::{EvalPushTArgs, evaluate};
 use super::methods::MethodArgs;
+use super::run_dir::{markdown_table, write_table};
 use anyhow::Result;
 use clap::Args;
 use ipso_eval::maze::{TimingSummary, TrialTiming};
@@ -96,34 +97,13 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
         }));
     }
     let header: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
-    let ours: Vec<String> = cells
-        .iter()
-        .map(|c| format!("{}/{}", c["successes"], c["trials"]))
-        .collect();
-    let paper: Vec<String> = cells
-        .iter()
-        .map(|c| c["paper"].as_str().unwrap_or("-").to_string())
-        .collect();
-    let md = format!(
-        "| PushT (seed {}) | {} |\n|---|{}\n| ours | {} |\n| paper | {} |\n",
-        a.seed,
-        header.join(" | "),
-        "---|".repeat(header.len()),
-        ours.join(" | "),
-        paper.join(" | ")
-    );
-    std::fs::create_dir_all(&out)?;
-    std::fs::write(out.join("table.md"), &md)?;
-    std::fs::write(
-        out.join("table.json"),
-        serde_json::to_string_pretty(&json!({"task": "pusht", "seed": a.seed, "rows": cells}))?,
-    )?;
+    let md = markdown_table(&format!("PushT (seed {})", a.seed), &header, &cells);
+    write_table(&out, "pusht", a.seed, &md, &cells)?;
     timing.insert("total_s".to_string(), json!(total));
     std::fs::write(
         out.join("timing.json"),
         serde_json::to_string_pretty(&timing)?,
     )?;
-    println!("{md}");
     eprintln!(
         "whole table: {total:.1} s of trials; timings in {}",
         out.join("timing.json").display()
