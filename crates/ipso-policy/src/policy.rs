@@ -100,6 +100,8 @@ pub struct DiffusionPolicy {
     pub unet: ConditionalUnet1d,
     fast: Arc<FastUnet>,
     device: Device,
+    /// Route [`Self::predict_noise`] through the burn module (for timing comparisons).
+    reference_path: bool,
 }
 
 impl std::fmt::Debug for DiffusionPolicy {
@@ -126,7 +128,15 @@ impl DiffusionPolicy {
             unet,
             fast: Arc::new(fast),
             device,
+            reference_path: false,
         })
+    }
+
+    /// The same policy with every noise prediction on the burn reference path instead of the
+    /// fast one (outputs agree to 1e-5); for measuring what the fast path saves.
+    pub fn with_reference_path(mut self, on: bool) -> Self {
+        self.reference_path = on;
+        self
     }
 
     /// Load a policy directory (`policy.json` + `model.safetensors`).
@@ -199,6 +209,9 @@ impl DiffusionPolicy {
     /// ε_θ(x, t, cond) on the fast path: `x` (B, H, A) normalised, one timestep per row,
     /// `cond` (B, cond_dim) normalised → (B, H, A).
     pub fn predict_noise(&self, x: &[f32], timesteps: &[f32], cond: &[f32]) -> Vec<f32> {
+        if self.reference_path {
+            return self.predict_noise_reference(x, timesteps, cond);
+        }
         self.fast
             .forward(x, timesteps, cond)
             .expect("inputs sized by the policy")
@@ -206,6 +219,11 @@ impl DiffusionPolicy {
 
     /// ε_θ for a batch sharing one timestep and one condition row (the CEM population).
     pub fn predict_noise_shared(&self, x: &[f32], timestep: f32, cond: &[f32]) -> Vec<f32> {
+        if self.reference_path {
+            let b = x.len() / (self.horizon() * self.action_dim());
+            let conds: Vec<f32> = (0..b).flat_map(|_| cond.iter().copied()).collect();
+            return self.predict_noise_reference(x, &vec![timestep; b], &conds);
+        }
         self.fast
             .forward_shared(x, timestep, cond)
             .expect("inputs sized by the policy")

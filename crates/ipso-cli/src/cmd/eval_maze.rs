@@ -51,6 +51,10 @@ pub struct EvalMazeArgs {
     /// timing.json, methods.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Run the policy's noise model on the burn reference path instead of the fast one
+    /// (slower, same results to 1e-5): to time what the fast path saves.
+    #[arg(long)]
+    pub reference_unet: bool,
     /// Method settings.
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -143,7 +147,10 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         );
     }
     let layout = MazeLayout::named_or_file(&a.layout)?;
-    let policy = load_policy(&a.policy)?;
+    let mut policy = load_policy(&a.policy)?;
+    if a.reference_unet {
+        policy = Arc::new((*policy).clone().with_reference_path(true));
+    }
     if policy.meta.obs_dim != 4 || policy.action_dim() != 2 {
         bail!(
             "{} is not a maze policy (obs_dim {}, action_dim {}; expected 4 and 2)",
@@ -170,6 +177,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             "seed": a.seed,
             "policy": a.policy.display().to_string(),
             "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
+            "reference_unet": a.reference_unet,
             "settings": settings,
         }),
     )?;

@@ -66,6 +66,10 @@ pub struct EvalPushTArgs {
     /// Output directory (results.jsonl, timing.jsonl, summary.json, timing.json, methods.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Run the policy's noise model on the burn reference path instead of the fast one
+    /// (slower, same results to 1e-5): to time what the fast path saves.
+    #[arg(long)]
+    pub reference_unet: bool,
     /// Method settings (PushT defaults: pixel margins and speeds).
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -199,7 +203,10 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     if a.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
-    let policy = load_policy(&a.policy)?;
+    let mut policy = load_policy(&a.policy)?;
+    if a.reference_unet {
+        policy = Arc::new((*policy).clone().with_reference_path(true));
+    }
     if policy.meta.obs_dim != 20 || policy.action_dim() != 2 {
         bail!(
             "{} is not a keypoint PushT policy (obs_dim {}, action_dim {}; expected 20 and 2)",
@@ -230,6 +237,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
             "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
             "model": a.model,
             "model_weights_fnv1a": model_file.as_deref().map(file_fingerprint).transpose()?,
+            "reference_unet": a.reference_unet,
             "settings": settings,
         }),
     )?;

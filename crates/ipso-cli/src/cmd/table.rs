@@ -72,6 +72,7 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
                 .as_ref()
                 .map(|d| d.join(format!("{method}-{obstacles}"))),
             out: Some(out.join(format!("{method}-{obstacles}"))),
+            reference_unet: false,
             settings: a.settings.clone(),
         })?;
         cells.push(json!({

@@ -79,6 +79,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
                 .map(|d| d.join(format!("{method}-{model}-{obstacles}"))),
             render_count: 3,
             out: Some(dir.clone()),
+            reference_unet: false,
             settings: a.settings.clone(),
         })?;
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
