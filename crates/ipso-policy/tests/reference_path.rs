@@ -13,7 +13,9 @@ fn reference_path_predicts_what_the_fast_path_predicts() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let (b, per) = (5, fast.horizon() * fast.action_dim());
     let x: Vec<f32> = (0..b * per).map(|_| rng.random_range(-1.0..1.0)).collect();
-    let cond: Vec<f32> = (0..fast.cond_dim()).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let cond: Vec<f32> = (0..fast.cond_dim())
+        .map(|_| rng.random_range(-1.0..1.0))
+        .collect();
     let conds: Vec<f32> = (0..b).flat_map(|_| cond.iter().copied()).collect();
     let ts = [3.0f32, 50.0, 99.0, 0.0, 10.0];
     let close = |a: &[f32], r: &[f32]| {
