@@ -89,8 +89,9 @@ pub trait TrialLine {
 }
 
 /// Resume a per-trial JSONL file: read it, keep the lines of trials `keep` accepts (at most
-/// one per trial, the first), rewrite the file with exactly those (dropping a line cut off by
-/// an interrupted run) and return them.
+/// one per trial, the first), and rewrite the file with exactly those — dropping a line cut
+/// off by an interrupted run — through a temporary file and a rename, so a kill during the
+/// rewrite loses nothing. Returns the kept lines.
 pub fn resume_jsonl<T>(path: &Path, keep: impl Fn(usize) -> bool) -> Result<Vec<T>, ResultsError>
 where
     T: Serialize + DeserializeOwned + TrialLine,
@@ -98,13 +99,21 @@ where
     let mut lines: Vec<T> = read_jsonl(path)?;
     let mut seen = std::collections::HashSet::new();
     lines.retain(|l| keep(l.trial()) && seen.insert(l.trial()));
-    std::fs::write(path, "").map_err(|source| ResultsError::Io {
+    let io = |source| ResultsError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let tmp = path.with_extension("jsonl.tmp");
+    let mut text = String::new();
     for l in &lines {
-        append_jsonl(path, l)?;
+        text.push_str(&serde_json::to_string(l).expect("records serialise"));
+        text.push('\n');
     }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(io)?;
     Ok(lines)
 }
 

@@ -197,6 +197,11 @@ pub fn load_lerobot_policy(dir: &Path) -> Result<DiffusionPolicy> {
 pub fn export_lerobot(policy: &DiffusionPolicy, dir: &Path) -> Result<()> {
     let m = &policy.meta;
     let u = &m.unet;
+    if m.obs_features.fourier_octaves > 0 {
+        return Err(PolicyError::Config(
+            "this policy conditions on Fourier observation features, which a LeRobot checkpoint cannot describe".into(),
+        ));
+    }
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let config = json!({
         "type": "diffusion",

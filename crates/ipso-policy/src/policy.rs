@@ -74,10 +74,13 @@ impl PolicyMeta {
                 self.unet.action_dim
             )));
         }
-        if self.action_steps == 0 || self.action_steps > self.unet.horizon {
+        let room = (self.unet.horizon + 1).saturating_sub(self.obs_steps);
+        if self.obs_steps == 0 || self.action_steps == 0 || self.action_steps > room {
             return Err(PolicyError::Config(format!(
-                "action_steps {} must be in 1..={}",
-                self.action_steps, self.unet.horizon
+                "action_steps {} must be in 1..={room} (the executed steps start at obs_steps - 1 = {} of the horizon {})",
+                self.action_steps,
+                self.obs_steps.saturating_sub(1),
+                self.unet.horizon
             )));
         }
         NoiseSchedule::new(self.schedule.clone()).map_err(PolicyError::Config)?;

@@ -16,6 +16,9 @@ pub struct ProposalSpec<'a> {
     pub noise_rounds: usize,
     /// Per-step noise of a round (raw units).
     pub noise_std: f64,
+    /// Index of the first executed step (To − 1): target proposals hold the agent's position
+    /// before it and march from there.
+    pub from: usize,
 }
 
 /// A task's environment cost and proposals.
@@ -42,8 +45,9 @@ pub trait TaskCost: Send + Sync {
 }
 
 /// Radial proposals for tasks whose actions are target positions (PushT): the radial
-/// displacement proposals of [`crate::maze::radial_proposals`], accumulated from `from`, so
-/// the targets march outward from the agent at the given speeds.
+/// displacement proposals of [`crate::maze::radial_proposals`], accumulated from the agent's
+/// position `from` starting at the first executed step `spec.from`, so the executed targets
+/// march outward from the agent at the given speeds.
 pub fn radial_targets(
     from: [f64; 2],
     spec: &ProposalSpec<'_>,
@@ -62,8 +66,11 @@ pub fn radial_targets(
     .map(|d| {
         let mut p = from;
         d.chunks_exact(2)
-            .flat_map(|s| {
-                p = [p[0] + s[0] as f64, p[1] + s[1] as f64];
+            .enumerate()
+            .flat_map(|(k, s)| {
+                if k >= spec.from {
+                    p = [p[0] + s[0] as f64, p[1] + s[1] as f64];
+                }
                 [p[0] as f32, p[1] as f32]
             })
             .collect()
@@ -83,14 +90,17 @@ mod tests {
             speeds: &[10.0],
             noise_rounds: 0,
             noise_std: 0.0,
+            from: 1,
         };
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let t = radial_targets([200.0, 300.0], &spec, 5, &mut rng);
         assert_eq!(t.len(), 8);
         for seq in &t {
             for (k, p) in seq.chunks_exact(2).enumerate() {
+                // Step 0 is in the past (held at the agent); the first executed step is one
+                // speed away, then one more per step.
                 let r = (p[0] as f64 - 200.0).hypot(p[1] as f64 - 300.0);
-                assert!((r - 10.0 * (k + 1) as f64).abs() < 1e-3, "step {k}: {r}");
+                assert!((r - 10.0 * k as f64).abs() < 1e-3, "step {k}: {r}");
             }
         }
     }

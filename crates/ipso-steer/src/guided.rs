@@ -26,7 +26,8 @@ pub struct GuidedConfig {
     pub grad_steps: usize,
     /// Extra noise-free guidance rounds at t = 0.
     pub final_rounds: usize,
-    /// Step size in normalised action units.
+    /// Step size in world units (maze cells, PushT pixels) per unit of the clipped gradient;
+    /// mapped into the policy's normalised space through the action normaliser.
     pub step_size: f64,
     /// Margin of the collision cost (cells).
     pub margin: f64,
@@ -38,7 +39,7 @@ impl Default for GuidedConfig {
             guided_fraction: 0.25,
             grad_steps: 5,
             final_rounds: 2,
-            step_size: 0.05,
+            step_size: 0.002,
             margin: 0.3,
         }
     }
@@ -185,9 +186,9 @@ impl<G: GuidanceCost> GuidedController<G> {
                 .obstacles
                 .collision_grad(plan_state, &raw, from, self.cfg.margin);
             for (j, v) in x.iter_mut().enumerate() {
-                // raw = (x - o) / s, so d/dx = (d/draw) / s.
+                // A world-space step of step_size · g is s · step_size · g in x = s · raw + o.
                 let s = p.meta.action_normalizer.scale(j) as f64;
-                *v -= (self.cfg.step_size * g[j] / s) as f32;
+                *v -= (self.cfg.step_size * g[j] * s) as f32;
             }
         }
     }

@@ -92,9 +92,9 @@ impl IpsoConfig {
             "must be finite and >= 0",
         )?;
         check(
-            self.proposals + self.policy_samples >= 1,
+            self.proposals >= 1,
             "ipso.proposals",
-            "proposals + policy_samples must be >= 1",
+            "must be >= 1 (the planner baseline starts from the radial proposals alone)",
         )?;
         self.alignment.validate()?;
         self.cem.validate()
@@ -144,6 +144,7 @@ impl<C: TaskCost> IpsoController<C> {
             speeds: &self.cfg.speeds,
             noise_rounds: self.cfg.noise_rounds,
             noise_std: self.cfg.noise_std,
+            from,
         };
         let mut seeds = self
             .cost

@@ -184,11 +184,14 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
     let paths_path = out.join("paths.jsonl");
-    // Keep finished trials (a line cut off by an interrupted run is dropped).
-    let mut done: Vec<TrialRecord> = resume_jsonl(&results_path, |t| t < a.trials)?;
-    let finished: Vec<usize> = done.iter().map(|r| r.trial).collect();
-    let mut timings: Vec<TrialTiming> = resume_jsonl(&timing_path, |t| finished.contains(&t))?;
-    resume_jsonl::<TrialPath>(&paths_path, |t| finished.contains(&t))?;
+    // Every finished trial stays on disk (a smaller --trials only reports fewer); timing and
+    // path lines of a trial without a result (cut off mid-trial) are dropped.
+    let mut done: Vec<TrialRecord> = resume_jsonl(&results_path, |_| true)?;
+    let on_disk: Vec<usize> = done.iter().map(|r| r.trial).collect();
+    let mut timings: Vec<TrialTiming> = resume_jsonl(&timing_path, |t| on_disk.contains(&t))?;
+    resume_jsonl::<TrialPath>(&paths_path, |t| on_disk.contains(&t))?;
+    done.retain(|r| r.trial < a.trials);
+    timings.retain(|t| t.trial < a.trials);
     if !done.is_empty() {
         eprintln!(
             "resuming: {} of {} trials already done",

@@ -54,7 +54,8 @@ pub struct EvalPushTArgs {
     /// Run-time obstacles: `none` or `sampled` (one disc by the IPSO protocol).
     #[arg(long, default_value = "none")]
     pub obstacles: String,
-    /// Trials run at the same time (each single-threaded inside); results stay in trial order.
+    /// Trials run at the same time (threads of one pool, which the models' own parallel work
+    /// shares); results stay in trial order.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
     /// Write GIFs of the first --render-count trials into this directory.
@@ -243,9 +244,14 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     )?;
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
-    let mut done: Vec<PushTTrialRecord> = resume_jsonl(&results_path, |t| t < a.trials)?;
+    // Every finished trial stays on disk (a smaller --trials only reports fewer); timing lines
+    // of a trial without a result (cut off mid-trial) are dropped.
+    let mut done: Vec<PushTTrialRecord> = resume_jsonl(&results_path, |_| true)?;
+    let on_disk: Vec<usize> = done.iter().map(|r| r.trial).collect();
+    let mut timings: Vec<TrialTiming> = resume_jsonl(&timing_path, |t| on_disk.contains(&t))?;
+    done.retain(|r| r.trial < a.trials);
+    timings.retain(|t| t.trial < a.trials);
     let finished: Vec<usize> = done.iter().map(|r| r.trial).collect();
-    let mut timings: Vec<TrialTiming> = resume_jsonl(&timing_path, |t| finished.contains(&t))?;
     if !done.is_empty() {
         eprintln!(
             "resuming: {} of {} trials already done",

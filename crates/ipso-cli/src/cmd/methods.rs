@@ -64,6 +64,7 @@ impl MethodSettings {
             },
             guided: GuidedConfig {
                 margin: 10.0,
+                step_size: 1.0,
                 ..GuidedConfig::default()
             },
         }

@@ -18,6 +18,13 @@ pub fn file_fingerprint(file: &Path) -> Result<String> {
 /// directory already holds results made with another identity, refuse.
 pub fn check_same_settings(out: &Path, identity: &serde_json::Value) -> Result<()> {
     let path = out.join("methods.json");
+    let has_results = std::fs::metadata(out.join("results.jsonl")).is_ok_and(|m| m.len() > 0);
+    if has_results && !path.exists() {
+        bail!(
+            "{} holds results but no methods.json (written by an older version, or by hand); use another --out or delete it",
+            out.display()
+        );
+    }
     if let Ok(text) = std::fs::read_to_string(&path) {
         let before: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("{} is not valid JSON", path.display()))?;
