@@ -2,7 +2,9 @@
 //! timings apart (so results are byte-identical for a seed), a summary, optional pictures.
 
 use super::methods::{MethodArgs, MethodSettings, Task};
-use super::run_dir::{check_same_settings, file_fingerprint, write_summaries};
+use super::run_dir::{
+    Resumed, check_same_settings, file_fingerprint, load_eval_policy, resume_run, write_summaries,
+};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_dynamics::maze::MazeDynamics;
@@ -147,18 +149,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         );
     }
     let layout = MazeLayout::named_or_file(&a.layout)?;
-    let mut policy = load_policy(&a.policy)?;
-    if a.reference_unet {
-        policy = Arc::new((*policy).clone().with_reference_path(true));
-    }
-    if policy.meta.obs_dim != 4 || policy.action_dim() != 2 {
-        bail!(
-            "{} is not a maze policy (obs_dim {}, action_dim {}; expected 4 and 2)",
-            a.policy.display(),
-            policy.meta.obs_dim,
-            policy.action_dim()
-        );
-    }
+    let policy = load_eval_policy(&a.policy, a.reference_unet, 4, "maze")?;
     let settings = a.settings.resolve(Task::Maze)?;
     controller(&a.method, &policy, &[], &settings)?;
     let out = a.out.clone().unwrap_or_else(|| {
@@ -184,21 +175,13 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
     let paths_path = out.join("paths.jsonl");
-    // Every finished trial stays on disk (a smaller --trials only reports fewer); timing and
-    // path lines of a trial without a result (cut off mid-trial) are dropped.
-    let mut done: Vec<TrialRecord> = resume_jsonl(&results_path, |_| true)?;
-    let on_disk: Vec<usize> = done.iter().map(|r| r.trial).collect();
-    let mut timings: Vec<TrialTiming> = resume_jsonl(&timing_path, |t| on_disk.contains(&t))?;
+    let Resumed {
+        mut done,
+        mut timings,
+        on_disk,
+    } = resume_run::<TrialRecord>(&out, a.trials)?;
+    // Path lines of a trial without a result (cut off mid-trial) are dropped too.
     resume_jsonl::<TrialPath>(&paths_path, |t| on_disk.contains(&t))?;
-    done.retain(|r| r.trial < a.trials);
-    timings.retain(|t| t.trial < a.trials);
-    if !done.is_empty() {
-        eprintln!(
-            "resuming: {} of {} trials already done",
-            done.len(),
-            a.trials
-        );
-    }
     let mut env = MazeEnv::new(layout.clone(), MazeParams::default())?;
     let opts = MazeRunOptions {
         obs_steps: policy.meta.obs_steps,

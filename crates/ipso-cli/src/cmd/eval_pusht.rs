@@ -2,9 +2,10 @@
 //! seeds 100000 + i; optionally the protocol's obstacle); results as JSONL (resumable), timings
 //! apart, a summary with successes and mean max coverage, GIFs of the first trials.
 
-use super::eval_maze::load_policy;
 use super::methods::{MethodArgs, MethodSettings, Task};
-use super::run_dir::{check_same_settings, file_fingerprint, write_summaries};
+use super::run_dir::{
+    Resumed, check_same_settings, file_fingerprint, load_eval_policy, resume_run, write_summaries,
+};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_dynamics::DynamicsModel;
@@ -16,7 +17,7 @@ use ipso_eval::maze::TrialTiming;
 use ipso_eval::pusht::{
     EnvSeeds, PushTRunOptions, PushTTrialRecord, make_pusht_trials, run_pusht_trial, write_gif,
 };
-use ipso_eval::results::{append_jsonl, resume_jsonl};
+use ipso_eval::results::append_jsonl;
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Controller, PolicyController};
 use ipso_steer::guided::{GuidedController, TargetGuidance};
@@ -204,18 +205,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     if a.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
-    let mut policy = load_policy(&a.policy)?;
-    if a.reference_unet {
-        policy = Arc::new((*policy).clone().with_reference_path(true));
-    }
-    if policy.meta.obs_dim != 20 || policy.action_dim() != 2 {
-        bail!(
-            "{} is not a keypoint PushT policy (obs_dim {}, action_dim {}; expected 20 and 2)",
-            a.policy.display(),
-            policy.meta.obs_dim,
-            policy.action_dim()
-        );
-    }
+    let policy = load_eval_policy(&a.policy, a.reference_unet, 20, "keypoint PushT")?;
     let settings = a.settings.resolve(Task::PushT)?;
     let (model, model_file) = PlanningModel::load(&a.model)?;
     pusht_controller(&a.method, &policy, &model, &[], &settings)?;
@@ -244,21 +234,12 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     )?;
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
-    // Every finished trial stays on disk (a smaller --trials only reports fewer); timing lines
-    // of a trial without a result (cut off mid-trial) are dropped.
-    let mut done: Vec<PushTTrialRecord> = resume_jsonl(&results_path, |_| true)?;
-    let on_disk: Vec<usize> = done.iter().map(|r| r.trial).collect();
-    let mut timings: Vec<TrialTiming> = resume_jsonl(&timing_path, |t| on_disk.contains(&t))?;
-    done.retain(|r| r.trial < a.trials);
-    timings.retain(|t| t.trial < a.trials);
+    let Resumed {
+        mut done,
+        mut timings,
+        ..
+    } = resume_run::<PushTTrialRecord>(&out, a.trials)?;
     let finished: Vec<usize> = done.iter().map(|r| r.trial).collect();
-    if !done.is_empty() {
-        eprintln!(
-            "resuming: {} of {} trials already done",
-            done.len(),
-            a.trials
-        );
-    }
     let trials = make_pusht_trials(a.trials, a.seed, seeds, sampler.as_ref())?;
     let todo: Vec<_> = trials
         .iter()

@@ -2,7 +2,69 @@
 //! results (so a resumed run never mixes settings or policies), and the weight fingerprint.
 
 use anyhow::{Context, Result, bail};
+use ipso_eval::maze::TrialTiming;
+use ipso_eval::results::{TrialLine, resume_jsonl};
+use ipso_policy::DiffusionPolicy;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 use std::path::Path;
+use std::sync::Arc;
+
+/// Load an evaluation's policy: on the burn reference path when `reference`, and refused
+/// unless its observation and action widths are the task's (`task` names it in the message).
+pub fn load_eval_policy(
+    dir: &Path,
+    reference: bool,
+    obs_dim: usize,
+    task: &str,
+) -> Result<Arc<DiffusionPolicy>> {
+    let mut policy = super::eval_maze::load_policy(dir)?;
+    if reference {
+        policy = Arc::new((*policy).clone().with_reference_path(true));
+    }
+    if policy.meta.obs_dim != obs_dim || policy.action_dim() != 2 {
+        bail!(
+            "{} is not a {task} policy (obs_dim {}, action_dim {}; expected {obs_dim} and 2)",
+            dir.display(),
+            policy.meta.obs_dim,
+            policy.action_dim()
+        );
+    }
+    Ok(policy)
+}
+
+/// What an evaluation directory already holds.
+pub struct Resumed<R> {
+    /// Results of the trials below the asked count.
+    pub done: Vec<R>,
+    /// Their timing lines.
+    pub timings: Vec<TrialTiming>,
+    /// Every trial with a result on disk (also those at or above the asked count).
+    pub on_disk: Vec<usize>,
+}
+
+/// Resume an evaluation directory: its results and timing lines for trials below `trials`.
+/// Every finished trial stays on disk (a smaller `trials` only reports fewer); timing lines
+/// whose trial has no result (cut off mid-trial) are dropped.
+pub fn resume_run<R>(out: &Path, trials: usize) -> Result<Resumed<R>>
+where
+    R: Serialize + DeserializeOwned + TrialLine,
+{
+    let mut done: Vec<R> = resume_jsonl(&out.join("results.jsonl"), |_| true)?;
+    let on_disk: Vec<usize> = done.iter().map(|r| r.trial()).collect();
+    let mut timings: Vec<TrialTiming> =
+        resume_jsonl(&out.join("timing.jsonl"), |t| on_disk.contains(&t))?;
+    done.retain(|r| r.trial() < trials);
+    timings.retain(|t| t.trial < trials);
+    if !done.is_empty() {
+        eprintln!("resuming: {} of {} trials already done", done.len(), trials);
+    }
+    Ok(Resumed {
+        done,
+        timings,
+        on_disk,
+    })
+}
 
 /// FNV-1a hash of a file (a policy's or a model's weights), so results of a retrained model
 /// are never mixed with older ones.
