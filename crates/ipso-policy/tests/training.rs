@@ -188,3 +188,55 @@ fn fourier_observation_features_widen_the_condition_and_survive_save_and_load() 
     assert_eq!(p.normalize_obs(&[0.0; 4]).unwrap().len(), 28);
     let _ = std::fs::remove_dir_all(&tmp);
 }
+
+#[test]
+fn warm_start_begins_from_the_policy_weights_and_refuses_another_network() {
+    let data = bimodal(20, 0);
+    let mut cfg = small_config(3);
+    cfg.network.down_dims = vec![8, 16];
+    cfg.network.step_embed_dim = 8;
+    let tmp = std::env::temp_dir().join(format!("ipso-warm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let mut t = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    run_training(&mut t, &opts(&tmp.join("first"), None, false)).unwrap();
+    let first = tmp.join("first/policy");
+    let saved = DiffusionPolicy::load(&first).unwrap();
+
+    let fresh = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    let mut warm_cfg = cfg.clone();
+    warm_cfg.init_from = Some(first.display().to_string());
+    let warm = Trainer::new(warm_cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    assert_eq!(warm.step(), 0, "a warm start is a new run");
+    // Its weights are the saved (EMA) weights, not a fresh initialisation.
+    let x = vec![0.1f32; H * 2];
+    let c = vec![0.0f32; 2];
+    let want = saved.predict_noise(&x, &[5.0], &c);
+    let got = warm.ema_policy().unwrap().predict_noise(&x, &[5.0], &c);
+    let worst = want
+        .iter()
+        .zip(&got)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst <= 1e-6, "warm-started noise differs by {worst}");
+    let fresh_out = fresh.ema_policy().unwrap().predict_noise(&x, &[5.0], &c);
+    assert!(
+        fresh_out
+            .iter()
+            .zip(&want)
+            .any(|(a, b)| (a - b).abs() > 1e-3),
+        "the saved policy must differ from a fresh initialisation for this test to mean anything"
+    );
+
+    // Another network, or a missing directory, is refused with a message naming init_from.
+    let mut other = warm_cfg.clone();
+    other.network.down_dims = vec![8, 8];
+    let mut missing = cfg;
+    missing.init_from = Some(tmp.join("nowhere").display().to_string());
+    for bad in [other, missing] {
+        let Err(e) = Trainer::new(bad, &data, serde_json::Value::Null) else {
+            panic!("a bad warm start is refused");
+        };
+        assert!(e.to_string().contains("init_from"), "{e}");
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}

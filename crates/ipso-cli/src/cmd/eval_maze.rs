@@ -10,7 +10,7 @@ use clap::Args;
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams, ObstacleSet};
 use ipso_eval::maze::{
-    MazeRunOptions, TrialPath, TrialRecord, TrialTiming, TrialTrace, make_trials,
+    MazeRunOptions, Placement, TrialPath, TrialRecord, TrialTiming, TrialTrace, make_trials,
     obstacle_on_policy_path, run_maze_trial,
 };
 use ipso_eval::results::{append_jsonl, resume_jsonl};
@@ -42,8 +42,9 @@ pub struct EvalMazeArgs {
     /// Layout name (large, medium, umaze) or a layout file.
     #[arg(long, default_value = "large")]
     pub layout: String,
-    /// Run-time obstacles: `none`, or `policy-path` (one free cell on the policy's predicted
-    /// path within its horizon, never start or goal; the same for every method).
+    /// Run-time obstacles: `none`, `policy-path` (one free cell drawn from the policy's
+    /// predicted path within its horizon, never start or goal; the same for every method) or
+    /// `policy-path-nearest` (the path's first cell a few steps ahead: harder).
     #[arg(long, default_value = "none")]
     pub obstacles: String,
     /// Write one PNG per trial into this directory.
@@ -142,12 +143,14 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
 
 /// Run (or resume) the evaluation; returns the summary written to `summary.json`.
 pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
-    if !matches!(a.obstacles.as_str(), "none" | "policy-path") {
-        bail!(
-            "--obstacles `{}` is not known (use `none` or `policy-path`)",
-            a.obstacles
-        );
-    }
+    let placement = match a.obstacles.as_str() {
+        "none" => None,
+        "policy-path" => Some(Placement::Uniform),
+        "policy-path-nearest" => Some(Placement::Nearest),
+        other => bail!(
+            "--obstacles `{other}` is not known (use `none`, `policy-path` or `policy-path-nearest`)"
+        ),
+    };
     let layout = MazeLayout::named_or_file(&a.layout)?;
     let policy = load_eval_policy(&a.policy, a.reference_unet, 4, "maze")?;
     let settings = a.settings.resolve(Task::Maze)?;
@@ -164,6 +167,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         &json!({
             "method": a.method,
             "obstacles": a.obstacles,
+            "placement": format!("{placement:?}"),
             "layout": a.layout,
             "seed": a.seed,
             "policy": a.policy.display().to_string(),
@@ -193,9 +197,9 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             continue;
         }
         env.clear_obstacles();
-        let obstacle = match a.obstacles.as_str() {
-            "policy-path" => obstacle_on_policy_path(&layout, &trial, &policy, a.seed)?,
-            _ => None,
+        let obstacle = match placement {
+            Some(p) => obstacle_on_policy_path(&layout, &trial, &policy, a.seed, p)?,
+            None => None,
         };
         if let Some(c) = obstacle {
             env.add_obstacle(c)?;

@@ -36,20 +36,29 @@ pub struct TableMazeArgs {
     /// pictures (policy | planner | IPSO, left to right) under DIR/figure1/.
     #[arg(long)]
     pub render: Option<PathBuf>,
+    /// Obstacle placement of the obstacle columns: `policy-path` (a cell drawn from the
+    /// policy's predicted path) or `policy-path-nearest` (its first cell a few steps ahead).
+    #[arg(long, default_value = "policy-path")]
+    pub obstacles: String,
     /// Method settings.
     #[command(flatten)]
     pub settings: MethodArgs,
 }
 
-/// (column, method, obstacles, the paper's successes out of 33).
-const ROWS: [(&str, &str, &str, usize); 6] = [
-    ("Policy", "policy", "policy-path", 17),
-    ("Planner", "planner", "policy-path", 1),
-    ("IPSO", "ipso", "policy-path", 25),
-    ("PHR", "phr", "policy-path", 20),
-    ("Guided", "guided", "policy-path", 19),
-    ("Policy, no obstacle", "policy", "none", 33),
+/// (column, method, with the obstacle, the paper's successes out of 33).
+const ROWS: [(&str, &str, bool, usize); 6] = [
+    ("Policy", "policy", true, 17),
+    ("Planner", "planner", true, 1),
+    ("IPSO", "ipso", true, 25),
+    ("PHR", "phr", true, 20),
+    ("Guided", "guided", true, 19),
+    ("Policy, no obstacle", "policy", false, 33),
 ];
+
+/// The `--obstacles` value of a column.
+fn column_obstacles(with_obstacle: bool, placement: &str) -> &str {
+    if with_obstacle { placement } else { "none" }
+}
 
 /// Build the table.
 pub fn run(a: TableMazeArgs) -> Result<()> {
@@ -57,8 +66,15 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/table/maze-{}-s{}", a.layout, a.seed)));
+    if !a.obstacles.starts_with("policy-path") {
+        anyhow::bail!(
+            "--obstacles `{}` is not a placement (use `policy-path` or `policy-path-nearest`)",
+            a.obstacles
+        );
+    }
     let mut cells = Vec::new();
-    for (column, method, obstacles, paper) in ROWS {
+    for (column, method, with_obstacle, paper) in ROWS {
+        let obstacles = column_obstacles(with_obstacle, &a.obstacles);
         eprintln!("== {column}");
         let summary = evaluate(&EvalMazeArgs {
             policy: a.policy.clone(),
@@ -88,10 +104,10 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
     let header: Vec<&str> = ROWS.iter().map(|r| r.0).collect();
     let md = markdown_table(&format!("maze (seed {})", a.seed), &header, &cells);
     write_table(&out, "maze", a.seed, &md, &cells)?;
-    report_timing(&out)?;
+    report_timing(&out, &a.obstacles)?;
     if let Some(dir) = &a.render {
         let layout = MazeLayout::named_or_file(&a.layout)?;
-        let n = write_figure1(&layout, &out, &dir.join("figure1"))?;
+        let n = write_figure1(&layout, &out, &a.obstacles, &dir.join("figure1"))?;
         eprintln!(
             "{n} Figure-1 pictures (policy | planner | IPSO) in {}",
             dir.join("figure1").display()
@@ -102,10 +118,11 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
 
 /// Print the wall times of every column and write them to `timing.json` (apart from the
 /// table, which is identical for a seed).
-fn report_timing(out: &Path) -> Result<()> {
+fn report_timing(out: &Path, placement: &str) -> Result<()> {
     let mut all = serde_json::Map::new();
     let mut total = 0.0;
-    for (column, method, obstacles, _) in ROWS {
+    for (column, method, with_obstacle, _) in ROWS {
+        let obstacles = column_obstacles(with_obstacle, placement);
         let lines: Vec<TrialTiming> = read_jsonl(
             &out.join(format!("{method}-{obstacles}"))
                 .join("timing.jsonl"),
@@ -130,9 +147,9 @@ fn report_timing(out: &Path) -> Result<()> {
 }
 
 /// Draw policy | planner | IPSO for every trial all three finished; returns how many.
-fn write_figure1(layout: &MazeLayout, out: &Path, dir: &Path) -> Result<usize> {
+fn write_figure1(layout: &MazeLayout, out: &Path, placement: &str, dir: &Path) -> Result<usize> {
     let load = |method: &str| -> Result<(Vec<TrialRecord>, Vec<TrialPath>)> {
-        let d = out.join(format!("{method}-policy-path"));
+        let d = out.join(format!("{method}-{placement}"));
         Ok((
             read_jsonl(&d.join("results.jsonl"))?,
             read_jsonl(&d.join("paths.jsonl"))?,

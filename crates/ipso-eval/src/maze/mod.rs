@@ -8,7 +8,7 @@ mod timing;
 mod trials;
 
 pub use figure::{Panel, figure1, panel_color};
-pub use placement::obstacle_on_policy_path;
+pub use placement::{Placement, obstacle_on_policy_path};
 pub use runner::{
     MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace, run_maze_trial,
 };

@@ -1,14 +1,26 @@
 //! The obstacle protocol: one free cell on the policy's own predicted path within its horizon,
 //! never the start or goal cell. The prediction uses a generator of its own per trial, so every
-//! method faces the same obstacle.
+//! method faces the same obstacle. Which path cell: drawn uniformly (the protocol's reading of
+//! "a free cell on the path within the horizon"), or the nearest one (a harder variant: the
+//! obstacle sits right in front of the agent).
 
 use super::trials::{MazeTrial, trial_rng};
 use ipso_envs::maze::{Cell, MazeLayout};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
+use rand::Rng;
 
 /// Steps into the prediction before which a cell is not chosen (gives the agent room to react).
 const MIN_LEAD_STEPS: usize = 4;
+
+/// Which of the predicted path's cells gets the obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Placement {
+    /// A cell drawn uniformly from the path's cells within the horizon.
+    Uniform,
+    /// The first path cell at least a few steps ahead.
+    Nearest,
+}
 
 /// The obstacle cell of `trial`, or `None` when the policy's predicted path never leaves the
 /// start and goal cells.
@@ -17,6 +29,7 @@ pub fn obstacle_on_policy_path(
     trial: &MazeTrial,
     policy: &DiffusionPolicy,
     seed: u64,
+    placement: Placement,
 ) -> Result<Option<Cell>, PolicyError> {
     let start = MazeLayout::centre(trial.start);
     let goal = MazeLayout::centre(trial.goal);
@@ -42,9 +55,19 @@ pub fn obstacle_on_policy_path(
             candidates.push((k, c));
         }
     }
-    Ok(candidates
+    let ahead: Vec<Cell> = candidates
         .iter()
-        .find(|(k, _)| *k >= MIN_LEAD_STEPS)
-        .or(candidates.first())
-        .map(|&(_, c)| c))
+        .filter(|(k, _)| *k >= MIN_LEAD_STEPS)
+        .map(|&(_, c)| c)
+        .collect();
+    let pool = if ahead.is_empty() {
+        candidates.iter().map(|&(_, c)| c).collect()
+    } else {
+        ahead
+    };
+    Ok(match (placement, pool.is_empty()) {
+        (_, true) => None,
+        (Placement::Nearest, false) => Some(pool[0]),
+        (Placement::Uniform, false) => Some(pool[rng.random_range(0..pool.len())]),
+    })
 }

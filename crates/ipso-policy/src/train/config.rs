@@ -72,6 +72,10 @@ pub struct TrainConfig {
     /// `fast::FastUnet::loss_and_grads`, several times quicker) or `"burn"` (burn autodiff on
     /// the flex backend, the reference). Both feed the same AdamW and EMA.
     pub backend: String,
+    /// Start from the weights of this policy directory instead of a fresh initialisation
+    /// (a warm start: the schedule, optimiser state and EMA begin anew). Relative paths are
+    /// taken from the working directory.
+    pub init_from: Option<String>,
 }
 
 impl Default for TrainConfig {
@@ -92,6 +96,7 @@ impl Default for TrainConfig {
             val_windows: 512,
             checkpoint_every: 1000,
             backend: BACKEND_FAST.into(),
+            init_from: None,
         }
     }
 }

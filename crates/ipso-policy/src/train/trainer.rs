@@ -109,7 +109,11 @@ impl<'a> Trainer<'a> {
         };
         meta.validate()?;
         let device = Device::flex().autodiff();
-        let model = reset_parameters(ConditionalUnet1d::new(&unet_cfg, &device), cfg.seed);
+        let mut model = reset_parameters(ConditionalUnet1d::new(&unet_cfg, &device), cfg.seed);
+        if let Some(dir) = &cfg.init_from {
+            let values = super::warm_start::warm_start_params(Path::new(dir), &meta)?;
+            model = set_params(model, &values);
+        }
         let params = param_values(&model);
         let state = OptimState::new(&params);
         Ok(Self {
