@@ -8,10 +8,10 @@ use super::run_dir::{
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_dynamics::maze::MazeDynamics;
-use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams, ObstacleSet};
+use ipso_envs::maze::{Cell, MazeEnv, MazeLayout, MazeParams, ObstacleSet};
 use ipso_eval::maze::{
-    MazeRunOptions, Placement, TrialPath, TrialRecord, TrialTiming, TrialTrace, make_trials,
-    obstacle_on_policy_path, run_maze_trial,
+    MazeRunOptions, MazeTrial, Placement, TrialPath, TrialRecord, TrialTiming, TrialTrace,
+    make_trials, obstacle_trials, run_maze_trial,
 };
 use ipso_eval::results::{append_jsonl, resume_jsonl};
 use ipso_policy::DiffusionPolicy;
@@ -43,8 +43,9 @@ pub struct EvalMazeArgs {
     #[arg(long, default_value = "large")]
     pub layout: String,
     /// Run-time obstacles: `none`, `policy-path` (one free cell drawn from the policy's
-    /// predicted path within its horizon, never start or goal; the same for every method) or
-    /// `policy-path-nearest` (the path's first cell a few steps ahead: harder).
+    /// predicted path within its horizon, never start or goal, never cutting the goal off —
+    /// start and goal are redrawn when no path cell qualifies; the same for every method) or
+    /// `policy-path-nearest` (the path's first such cell a few steps ahead: harder).
     #[arg(long, default_value = "none")]
     pub obstacles: String,
     /// Write one PNG per trial into this directory.
@@ -167,7 +168,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         &json!({
             "method": a.method,
             "obstacles": a.obstacles,
-            "placement": format!("{placement:?}"),
+            "placement": format!("{placement:?}, goal kept reachable"),
             "layout": a.layout,
             "seed": a.seed,
             "policy": a.policy.display().to_string(),
@@ -192,15 +193,21 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         seed: a.seed,
         keep_samples_every: if a.render.is_some() { 4 } else { 0 },
     };
-    for trial in make_trials(&layout, a.trials, a.seed) {
+    let trials: Vec<(MazeTrial, Option<Cell>)> = match placement {
+        Some(p) => obstacle_trials(&layout, &policy, a.trials, a.seed, p)?
+            .into_iter()
+            .map(|(t, c)| (t, Some(c)))
+            .collect(),
+        None => make_trials(&layout, a.trials, a.seed)
+            .into_iter()
+            .map(|t| (t, None))
+            .collect(),
+    };
+    for (trial, obstacle) in trials {
         if done.iter().any(|r| r.trial == trial.index) {
             continue;
         }
         env.clear_obstacles();
-        let obstacle = match placement {
-            Some(p) => obstacle_on_policy_path(&layout, &trial, &policy, a.seed, p)?,
-            None => None,
-        };
         if let Some(c) = obstacle {
             env.add_obstacle(c)?;
         }

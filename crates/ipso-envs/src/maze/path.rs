@@ -9,9 +9,18 @@ use super::layout::{Cell, MazeLayout};
 /// Grid distances (number of 4-connected moves) from `from` to every cell; `None` for walls
 /// and unreachable cells. Indexed row-major (`row * cols + col`).
 pub fn bfs_distances(layout: &MazeLayout, from: Cell) -> Vec<Option<usize>> {
+    bfs_distances_avoiding(layout, from, &[])
+}
+
+/// [`bfs_distances`] with the `blocked` cells treated as walls.
+pub fn bfs_distances_avoiding(
+    layout: &MazeLayout,
+    from: Cell,
+    blocked: &[Cell],
+) -> Vec<Option<usize>> {
     let cols = layout.cols();
     let mut dist = vec![None; layout.rows() * cols];
-    if !layout.is_free(from) {
+    if !layout.is_free(from) || blocked.contains(&from) {
         return dist;
     }
     dist[from.0 * cols + from.1] = Some(0);
@@ -19,6 +28,9 @@ pub fn bfs_distances(layout: &MazeLayout, from: Cell) -> Vec<Option<usize>> {
     while let Some(cell) = queue.pop_front() {
         let d = dist[cell.0 * cols + cell.1].unwrap_or(0);
         for n in layout.free_neighbours(cell) {
+            if blocked.contains(&n) {
+                continue;
+            }
             let slot = &mut dist[n.0 * cols + n.1];
             if slot.is_none() {
                 *slot = Some(d + 1);
@@ -27,6 +39,12 @@ pub fn bfs_distances(layout: &MazeLayout, from: Cell) -> Vec<Option<usize>> {
         }
     }
     dist
+}
+
+/// True when `to` can be reached from `from` through free cells other than `blocked`.
+pub fn reachable_avoiding(layout: &MazeLayout, from: Cell, to: Cell, blocked: &[Cell]) -> bool {
+    layout.is_free(to)
+        && bfs_distances_avoiding(layout, from, blocked)[to.0 * layout.cols() + to.1].is_some()
 }
 
 /// A shortest route from `from` to `to`, both included, or `None` if either is not a free
@@ -163,6 +181,24 @@ mod tests {
         assert_eq!(diameter(&u), 6);
         // No alternative in a U: one route whatever the slack.
         assert_eq!(near_shortest_routes(&u, (1, 1), (3, 1), 6, 10).len(), 1);
+    }
+
+    #[test]
+    fn a_blocked_corridor_cell_cuts_the_u_but_a_loop_routes_around() {
+        let u = MazeLayout::umaze();
+        // The U has one route: blocking its bend disconnects the ends.
+        assert!(reachable_avoiding(&u, (1, 1), (3, 1), &[]));
+        assert!(!reachable_avoiding(&u, (1, 1), (3, 1), &[(2, 3)]));
+        assert!(!reachable_avoiding(&u, (1, 1), (3, 1), &[(1, 1)]));
+        // The large maze's top-left loop: (1,1)-(1,4)-(3,4)-(3,1)-(1,1) survives one cut.
+        let l = MazeLayout::large();
+        assert!(reachable_avoiding(&l, (1, 1), (3, 4), &[(1, 2)]));
+        assert!(!reachable_avoiding(&l, (1, 1), (3, 4), &[(1, 2), (2, 1)]));
+        assert_eq!(
+            bfs_distances_avoiding(&l, (1, 1), &[(1, 2)])[3 * l.cols() + 4],
+            Some(5),
+            "down and around: (2,1) (3,1) (3,2) (3,3) (3,4)"
+        );
     }
 
     #[test]

@@ -8,9 +8,9 @@ mod timing;
 mod trials;
 
 pub use figure::{Panel, figure1, panel_color};
-pub use placement::{Placement, obstacle_on_policy_path};
+pub use placement::{Placement, obstacle_on_policy_path, obstacle_trials};
 pub use runner::{
     MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace, run_maze_trial,
 };
 pub use timing::{TimingSummary, median};
-pub use trials::{MazeTrial, make_trials};
+pub use trials::{MazeTrial, draw_trial, make_trials};

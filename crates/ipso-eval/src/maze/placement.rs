@@ -1,10 +1,12 @@
 //! The obstacle protocol: one free cell on the policy's own predicted path within its horizon,
-//! never the start or goal cell. The prediction uses a generator of its own per trial, so every
-//! method faces the same obstacle. Which path cell: drawn uniformly (the protocol's reading of
-//! "a free cell on the path within the horizon"), or the nearest one (a harder variant: the
-//! obstacle sits right in front of the agent).
+//! never the start or goal cell, and never one that cuts the goal off from the start (a trial
+//! no method could solve measures nothing). The prediction uses a generator of its own per
+//! trial, so every method faces the same obstacle. Which path cell: drawn uniformly (the
+//! protocol's reading of "a free cell on the path within the horizon"), or the nearest one (a
+//! harder variant: the obstacle sits right in front of the agent).
 
-use super::trials::{MazeTrial, trial_rng};
+use super::trials::{MazeTrial, draw_trial, make_trials, trial_rng};
+use ipso_envs::maze::path::reachable_avoiding;
 use ipso_envs::maze::{Cell, MazeLayout};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
@@ -12,6 +14,8 @@ use rand::Rng;
 
 /// Steps into the prediction before which a cell is not chosen (gives the agent room to react).
 const MIN_LEAD_STEPS: usize = 4;
+/// Start and goal draws tried for one trial before the protocol gives up.
+const MAX_DRAWS: usize = 64;
 
 /// Which of the predicted path's cells gets the obstacle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,8 +26,9 @@ pub enum Placement {
     Nearest,
 }
 
-/// The obstacle cell of `trial`, or `None` when the policy's predicted path never leaves the
-/// start and goal cells.
+/// The obstacle cell of `trial`, or `None` when no cell of the policy's predicted path can
+/// take it (the path never leaves the start and goal cells, or every cell on it would cut
+/// the goal off).
 pub fn obstacle_on_policy_path(
     layout: &MazeLayout,
     trial: &MazeTrial,
@@ -51,6 +56,7 @@ pub fn obstacle_on_policy_path(
             && c != trial.start
             && c != trial.goal
             && !candidates.iter().any(|&(_, x)| x == c)
+            && reachable_avoiding(layout, trial.start, trial.goal, &[c])
         {
             candidates.push((k, c));
         }
@@ -70,4 +76,34 @@ pub fn obstacle_on_policy_path(
         (Placement::Nearest, false) => Some(pool[0]),
         (Placement::Uniform, false) => Some(pool[rng.random_range(0..pool.len())]),
     })
+}
+
+/// The `n` trials of the obstacle protocol with their obstacle cells. Trial i keeps the start
+/// and goal of [`make_trials`] when its predicted path can take an obstacle; otherwise start
+/// and goal are redrawn (from a generator of the trial's own) until one can.
+pub fn obstacle_trials(
+    layout: &MazeLayout,
+    policy: &DiffusionPolicy,
+    n: usize,
+    seed: u64,
+    placement: Placement,
+) -> Result<Vec<(MazeTrial, Cell)>, PolicyError> {
+    make_trials(layout, n, seed)
+        .into_iter()
+        .map(|first| {
+            let mut redraw = trial_rng(seed ^ 0x4ed4_a5ed, first.index);
+            let mut trial = first;
+            for _ in 0..MAX_DRAWS {
+                if let Some(c) = obstacle_on_policy_path(layout, &trial, policy, seed, placement)? {
+                    return Ok((trial, c));
+                }
+                trial = draw_trial(layout, first.index, &mut redraw);
+            }
+            Err(PolicyError::Config(format!(
+                "trial {}: no start and goal in {MAX_DRAWS} draws gave a path cell that can \
+                 take the obstacle without cutting the goal off",
+                first.index
+            )))
+        })
+        .collect()
 }

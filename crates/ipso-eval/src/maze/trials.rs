@@ -18,22 +18,24 @@ pub struct MazeTrial {
 
 /// `n` trials with random distinct free start and goal cells.
 pub fn make_trials(layout: &MazeLayout, n: usize, seed: u64) -> Vec<MazeTrial> {
-    let free = layout.free_cells();
     (0..n)
-        .map(|index| {
-            let mut rng = trial_rng(seed, index);
-            let s = rng.random_range(0..free.len());
-            let mut g = rng.random_range(0..free.len() - 1);
-            if g >= s {
-                g += 1;
-            }
-            MazeTrial {
-                index,
-                start: free[s],
-                goal: free[g],
-            }
-        })
+        .map(|index| draw_trial(layout, index, &mut trial_rng(seed, index)))
         .collect()
+}
+
+/// Trial `index` with distinct free start and goal cells drawn from `rng`.
+pub fn draw_trial(layout: &MazeLayout, index: usize, rng: &mut impl Rng) -> MazeTrial {
+    let free = layout.free_cells();
+    let s = rng.random_range(0..free.len());
+    let mut g = rng.random_range(0..free.len() - 1);
+    if g >= s {
+        g += 1;
+    }
+    MazeTrial {
+        index,
+        start: free[s],
+        goal: free[g],
+    }
 }
 
 #[cfg(test)]
