@@ -272,6 +272,39 @@ impl DiffusionPolicy {
         x
     }
 
+    /// Pull normalised sequences `x0` (N, H, A) towards what the policy would do under one
+    /// normalised condition row `cond`: noise them to the training step of `level` (a fraction
+    /// of the training steps, as for C_π) and run the DDIM steps below it down to a clean
+    /// sample (SDEdit-style). Low levels keep a sequence's coarse shape and fix its details.
+    pub fn denoise_from_level(
+        &self,
+        x0: &[f32],
+        cond: &[f32],
+        level: f64,
+        rng: &mut impl Rng,
+    ) -> Vec<f32> {
+        let per = self.horizon() * self.action_dim();
+        let rows = x0.len() / per;
+        let k = self.schedule.step_for_level(level);
+        let noise = randn(rng, x0.len());
+        let mut x = self.schedule.add_noise(x0, &noise, &vec![k; rows]);
+        let mut ts = vec![k];
+        ts.extend(
+            self.schedule
+                .ddim_timesteps(self.meta.schedule.ddim_steps)
+                .into_iter()
+                .filter(|&t| t < k),
+        );
+        for (i, &t) in ts.iter().enumerate() {
+            let eps = self.predict_noise_shared(&x, t as f32, cond);
+            x = self
+                .schedule
+                .ddim_step(&x, &eps, t, ts.get(i + 1).copied())
+                .0;
+        }
+        x
+    }
+
     /// Draw `n` action sequences in raw units for each raw observation history in `obs`
     /// (B, To · obs_dim) → (B · n, H, A).
     pub fn sample(&self, obs: &[f32], n: usize, rng: &mut impl Rng) -> Result<Vec<f32>> {

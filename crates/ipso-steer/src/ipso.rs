@@ -40,6 +40,10 @@ pub struct IpsoConfig {
     pub noise_std: f64,
     /// Policy samples added to the proposals.
     pub policy_samples: usize,
+    /// Pull the radial proposals towards the policy before scoring them: noise each to this
+    /// level (a fraction of the training steps) and denoise it with the policy
+    /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
+    pub project_level: f64,
 }
 
 impl Default for IpsoConfig {
@@ -56,6 +60,7 @@ impl Default for IpsoConfig {
             noise_rounds: 3,
             noise_std: 0.03,
             policy_samples: 8,
+            project_level: 0.0,
         }
     }
 }
@@ -95,6 +100,11 @@ impl IpsoConfig {
             self.proposals >= 1,
             "ipso.proposals",
             "must be >= 1 (the planner baseline starts from the radial proposals alone)",
+        )?;
+        check(
+            self.project_level.is_finite() && (0.0..=1.0).contains(&self.project_level),
+            "ipso.project_level",
+            "must be in [0, 1] (0: off)",
         )?;
         self.alignment.validate()?;
         self.cem.validate()
@@ -154,6 +164,14 @@ impl<C: TaskCost> IpsoController<C> {
         }
         for s in seeds.iter_mut() {
             p.normalize_actions(s);
+        }
+        if self.cfg.project_level > 0.0 && self.objective == Objective::Ipso {
+            let radial = spec.count.min(seeds.len());
+            let flat: Vec<f32> = seeds[..radial].iter().flatten().copied().collect();
+            let projected = p.denoise_from_level(&flat, &cond, self.cfg.project_level, ctx.rng);
+            for (s, q) in seeds.iter_mut().zip(projected.chunks_exact(h * a)) {
+                s.copy_from_slice(q);
+            }
         }
         let cfg = &self.cfg;
         let objective = self.objective;

@@ -70,3 +70,41 @@ fn own_samples_are_more_plausible_than_random_or_reversed() {
         "t=0.1: own {c_own} vs reversed {c_rev}"
     );
 }
+
+#[test]
+fn projecting_sequences_through_the_policy_makes_them_plausible() {
+    let p = policy();
+    let (h, a) = (p.horizon(), p.action_dim());
+    let obs = [3.0f32, 4.0, 7.0, 10.0, 3.0, 4.0, 7.0, 10.0];
+    let cond = p.normalize_obs(&obs).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let n = 16;
+    let random: Vec<f32> = (0..n * h * a)
+        .map(|_| rng.random_range(-0.6f32..0.6))
+        .collect();
+    // A tiny level barely moves a sequence: one small noise draw, one step back.
+    let near = p.denoise_from_level(&random, &cond, 0.01, &mut rng);
+    let moved = near
+        .iter()
+        .zip(&random)
+        .map(|(x, y)| (x - y).abs() as f64)
+        .sum::<f64>()
+        / random.len() as f64;
+    assert!(
+        moved < 0.1,
+        "level 0.01 moved entries by {moved} on average"
+    );
+    // From half the schedule the policy rebuilds the sequences: C_π drops far below the
+    // random sequences' and near its own samples'.
+    let projected = p.denoise_from_level(&random, &cond, 0.5, &mut rng);
+    let cfg = AlignmentConfig {
+        draws: 4,
+        ..AlignmentConfig::default()
+    };
+    let own = p.sample_normalized(&cond, n, &mut rng);
+    let mut f = |x: &[f32]| mean(&alignment_cost(&p, &cond, x, &cfg, &mut rng));
+    let (c_random, c_projected, c_own) = (f(&random), f(&projected), f(&own));
+    println!("C_pi: random {c_random:.4} projected {c_projected:.4} own {c_own:.4}");
+    assert!(c_projected * 2.0 < c_random, "{c_projected} vs {c_random}");
+    assert!(c_projected < c_own * 1.5, "{c_projected} vs own {c_own}");
+}
