@@ -44,6 +44,10 @@ pub struct IpsoConfig {
     /// level (a fraction of the training steps) and denoise it with the policy
     /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
     pub project_level: f64,
+    /// Pull CEM's best sequence towards the policy the same way before it is executed, and
+    /// keep the pulled one unless it is predicted to hit the obstacle more often. 0 (default):
+    /// off.
+    pub project_plan_level: f64,
 }
 
 impl Default for IpsoConfig {
@@ -61,6 +65,7 @@ impl Default for IpsoConfig {
             noise_std: 0.03,
             policy_samples: 8,
             project_level: 0.0,
+            project_plan_level: 0.0,
         }
     }
 }
@@ -104,6 +109,11 @@ impl IpsoConfig {
         check(
             self.project_level.is_finite() && (0.0..=1.0).contains(&self.project_level),
             "ipso.project_level",
+            "must be in [0, 1] (0: off)",
+        )?;
+        check(
+            self.project_plan_level.is_finite() && (0.0..=1.0).contains(&self.project_plan_level),
+            "ipso.project_plan_level",
             "must be in [0, 1] (0: off)",
         )?;
         self.alignment.validate()?;
@@ -203,6 +213,16 @@ impl<C: TaskCost> IpsoController<C> {
         let (mean, std) = fit_gaussian(&elites, cfg.cem.min_std);
         let result = cem_optimize(&cfg.cem, mean, std, &elites, &mut score, ctx.rng);
         let mut best = result.best;
+        if cfg.project_plan_level > 0.0 && objective == Objective::Ipso {
+            let mut pulled = p.denoise_from_level(&best, &cond, cfg.project_plan_level, ctx.rng);
+            let mut both = best.clone();
+            both.extend_from_slice(&pulled);
+            p.unnormalize_actions(&mut both);
+            let g = self.cost.evaluate(ctx.plan_state, &both, h, from);
+            if g[1].violations <= g[0].violations {
+                std::mem::swap(&mut best, &mut pulled);
+            }
+        }
         p.unnormalize_actions(&mut best);
         Ok(best)
     }

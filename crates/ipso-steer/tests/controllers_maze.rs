@@ -45,8 +45,7 @@ fn obs(agent: [f32; 2], goal: [f32; 2]) -> Vec<f32> {
 
 #[test]
 fn ipso_switches_exactly_when_the_policy_sample_is_predicted_to_collide() {
-    let p = policy();
-    let cfg = IpsoConfig {
+    let plain = IpsoConfig {
         cem: ipso_steer::cem::CemConfig {
             population: 32,
             elites: 8,
@@ -56,6 +55,19 @@ fn ipso_switches_exactly_when_the_policy_sample_is_predicted_to_collide() {
         proposals: 16,
         ..Default::default()
     };
+    // The same rules hold with the proposals and the plan pulled towards the policy.
+    let projected = IpsoConfig {
+        project_level: 0.4,
+        project_plan_level: 0.1,
+        ..plain.clone()
+    };
+    for cfg in [plain, projected] {
+        switch_rule_holds(&cfg);
+    }
+}
+
+fn switch_rule_holds(cfg: &IpsoConfig) {
+    let p = policy();
     let (mut planned, mut direct) = (0, 0);
     for (agent, goal, ahead) in CASES {
         for cells in [vec![], vec![ahead]] {

@@ -188,6 +188,11 @@ mod tests {
             ("[ipso]\nw_algin = 1.0\n", "w_algin"),
             ("[ipso.cem]\nelites = 0\n", "cem.elites"),
             ("[ipso.alignment]\nnoise_level = 2.0\n", "noise_level"),
+            ("[ipso]\nproject_level = 1.5\n", "ipso.project_level"),
+            (
+                "[ipso]\nproject_plan_level = -0.1\n",
+                "ipso.project_plan_level",
+            ),
         ] {
             let p = dir.join("bad.toml");
             std::fs::write(&p, text).unwrap();
