@@ -31,13 +31,22 @@ fn cost(cells: &[(usize, usize)]) -> MazeObstacleCost {
 /// An agent position, a goal, and a cell ahead of the agent.
 type Case = ([f32; 2], [f32; 2], (usize, usize));
 
-/// Situations in the large maze's corridors.
+/// Situations in the large maze's corridors: the cell is free and on the only shortest route.
 const CASES: [Case; 4] = [
-    ([1.0, 1.0], [1.0, 6.0], (1, 2)),
-    ([5.0, 4.0], [7.0, 10.0], (5, 5)),
-    ([3.0, 9.0], [1.0, 10.0], (2, 9)),
-    ([7.0, 1.0], [1.0, 1.0], (6, 1)),
+    ([1.0, 1.0], [1.0, 4.0], (1, 2)),
+    ([5.0, 4.0], [7.0, 5.0], (6, 4)),
+    ([3.0, 9.0], [1.0, 10.0], (3, 10)),
+    ([7.0, 1.0], [5.0, 1.0], (7, 2)),
 ];
+
+#[test]
+fn the_cases_block_free_cells() {
+    let layout = ipso_envs::maze::MazeLayout::large();
+    for (agent, goal, ahead) in CASES {
+        let cell = |p: [f32; 2]| (p[0] as usize, p[1] as usize);
+        assert!(layout.is_free(ahead) && layout.is_free(cell(agent)) && layout.is_free(cell(goal)));
+    }
+}
 
 fn obs(agent: [f32; 2], goal: [f32; 2]) -> Vec<f32> {
     [agent, goal, agent, goal].concat()
