@@ -109,6 +109,12 @@ pub struct MethodArgs {
     /// Override IPSO's weight of the alignment cost.
     #[arg(long)]
     pub w_align: Option<f64>,
+    /// Override IPSO's `project_level` (proposals pulled towards the policy; 0: off).
+    #[arg(long)]
+    pub project_level: Option<f64>,
+    /// Override IPSO's `project_plan_level` (the plan pulled towards the policy; 0: off).
+    #[arg(long)]
+    pub project_plan_level: Option<f64>,
 }
 
 impl MethodArgs {
@@ -130,6 +136,12 @@ impl MethodArgs {
         }
         if let Some(w) = self.w_align {
             m.ipso.w_align = w;
+        }
+        if let Some(l) = self.project_level {
+            m.ipso.project_level = l;
+        }
+        if let Some(l) = self.project_plan_level {
+            m.ipso.project_plan_level = l;
         }
         m.validate()?;
         Ok(m)
@@ -167,7 +179,8 @@ mod tests {
         let args = MethodArgs {
             methods: Some(good),
             t_hat: Some(0.05),
-            w_align: None,
+            project_level: Some(0.4),
+            ..Default::default()
         };
         let m = args.resolve(Task::Maze).unwrap();
         assert_eq!(m.phr_samples, 4);
@@ -175,6 +188,10 @@ mod tests {
         assert_eq!(m.ipso.cem.iterations, 3);
         assert_eq!(m.ipso.cem.population, 256, "unset keys keep their defaults");
         assert_eq!(m.ipso.alignment.noise_level, 0.05);
+        assert_eq!(
+            (m.ipso.project_level, m.ipso.project_plan_level),
+            (0.4, 0.0)
+        );
         // Another task keeps its own defaults under the same file.
         let p = MethodArgs {
             methods: args.methods.clone(),

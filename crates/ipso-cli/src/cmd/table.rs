@@ -1,6 +1,7 @@
 //! `ipso table maze`: the maze row of Table 1 — every method on the same seeded trials with the
 //! obstacle on the policy's path, plus the policy without obstacle — as markdown and JSON, the
-//! reference paper's row beside it. Each method's results resume independently.
+//! reference paper's row beside it, and one extra column: IPSO with the proposals and the plan
+//! pulled towards the policy (the `project_level` options). Each column resumes independently.
 
 use super::eval_maze::{EvalMazeArgs, evaluate};
 use super::methods::MethodArgs;
@@ -46,14 +47,39 @@ pub struct TableMazeArgs {
 }
 
 /// (column, method, with the obstacle, the paper's successes out of 33).
-const ROWS: [(&str, &str, bool, usize); 6] = [
-    ("Policy", "policy", true, 17),
-    ("Planner", "planner", true, 1),
-    ("IPSO", "ipso", true, 25),
-    ("PHR", "phr", true, 20),
-    ("Guided", "guided", true, 19),
-    ("Policy, no obstacle", "policy", false, 33),
+const ROWS: [(&str, &str, bool, Option<usize>); 7] = [
+    ("Policy", "policy", true, Some(17)),
+    ("Planner", "planner", true, Some(1)),
+    ("IPSO", "ipso", true, Some(25)),
+    ("PHR", "phr", true, Some(20)),
+    ("Guided", "guided", true, Some(19)),
+    ("Policy, no obstacle", "policy", false, Some(33)),
+    (PROJECTED, "ipso", true, None),
 ];
+
+/// The extra column: IPSO with proposals and plan pulled towards the policy
+/// (`configs/methods/maze_projected.toml`; levels chosen on seed 7).
+const PROJECTED: &str = "IPSO + projection";
+
+/// The method settings of a column: the table's, plus the projection levels for
+/// [`PROJECTED`] (where the table's settings leave them unset).
+fn column_settings(column: &str, settings: &MethodArgs) -> MethodArgs {
+    let mut s = settings.clone();
+    if column == PROJECTED {
+        s.project_level = s.project_level.or(Some(0.4));
+        s.project_plan_level = s.project_plan_level.or(Some(0.1));
+    }
+    s
+}
+
+/// The output directory name of a column.
+fn column_dir(column: &str, method: &str, obstacles: &str) -> String {
+    if column == PROJECTED {
+        format!("{method}-projected-{obstacles}")
+    } else {
+        format!("{method}-{obstacles}")
+    }
+}
 
 /// The `--obstacles` value of a column.
 fn column_obstacles(with_obstacle: bool, placement: &str) -> &str {
@@ -75,6 +101,7 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
     let mut cells = Vec::new();
     for (column, method, with_obstacle, paper) in ROWS {
         let obstacles = column_obstacles(with_obstacle, &a.obstacles);
+        let dir = column_dir(column, method, obstacles);
         eprintln!("== {column}");
         let summary = evaluate(&EvalMazeArgs {
             policy: a.policy.clone(),
@@ -83,13 +110,10 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
             seed: a.seed,
             layout: a.layout.clone(),
             obstacles: obstacles.to_string(),
-            render: a
-                .render
-                .as_ref()
-                .map(|d| d.join(format!("{method}-{obstacles}"))),
-            out: Some(out.join(format!("{method}-{obstacles}"))),
+            render: a.render.as_ref().map(|d| d.join(&dir)),
+            out: Some(out.join(&dir)),
             reference_unet: false,
-            settings: a.settings.clone(),
+            settings: column_settings(column, &a.settings),
         })?;
         cells.push(json!({
             "column": column,
@@ -98,7 +122,7 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
             "successes": summary["successes"],
             "trials": summary["trials"],
             "failures": summary["failures"],
-            "paper": format!("{paper}/33"),
+            "paper": paper.map_or("-".to_string(), |p| format!("{p}/33")),
         }));
     }
     let header: Vec<&str> = ROWS.iter().map(|r| r.0).collect();
@@ -124,7 +148,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
     for (column, method, with_obstacle, _) in ROWS {
         let obstacles = column_obstacles(with_obstacle, placement);
         let lines: Vec<TrialTiming> = read_jsonl(
-            &out.join(format!("{method}-{obstacles}"))
+            &out.join(column_dir(column, method, obstacles))
                 .join("timing.jsonl"),
         )?;
         let t = TimingSummary::of(&lines);
