@@ -41,6 +41,22 @@ fn time(budget: f64, mut f: impl FnMut()) -> (f64, usize) {
     (median(times), reps)
 }
 
+/// `n` deterministic values in about [-1, 1]: (i · mul mod m) / (m / 2) − 1.
+fn pattern(n: usize, mul: usize, m: usize) -> Vec<f32> {
+    (0..n)
+        .map(|i| (i * mul % m) as f32 / (m / 2) as f32 - 1.0)
+        .collect()
+}
+
+/// A batch of `b` inputs: noisy sequences (b · per), conditions (b · cond_dim), timesteps.
+fn inputs(b: usize, per: usize, cond_dim: usize) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    (
+        pattern(b * per, 37, 101),
+        pattern(b * cond_dim, 13, 29),
+        (0..b).map(|i| (i % 100) as f32).collect(),
+    )
+}
+
 fn main() {
     let configs = arg("--configs").unwrap_or_else(|| "small,large".into());
     let batches: Vec<usize> = arg("--batches")
@@ -75,16 +91,8 @@ fn main() {
             .sum();
         let per = cfg.horizon * cfg.action_dim;
         if let Some(b) = train {
-            let x: Vec<f32> = (0..b * per)
-                .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
-                .collect();
-            let eps: Vec<f32> = (0..b * per)
-                .map(|i| ((i * 11 % 23) as f32 / 11.0) - 1.0)
-                .collect();
-            let cond: Vec<f32> = (0..b * cfg.cond_dim)
-                .map(|i| ((i * 13 % 29) as f32 / 14.0) - 1.0)
-                .collect();
-            let ts: Vec<f32> = (0..b).map(|i| (i % 100) as f32).collect();
+            let (x, cond, ts) = inputs(b, per, cfg.cond_dim);
+            let eps = pattern(b * per, 11, 23);
             let (s, reps) = time(budget, || {
                 std::hint::black_box(net.loss_and_grads(&x, &ts, &cond, &eps).expect("grads"));
             });
@@ -98,13 +106,7 @@ fn main() {
             ));
         }
         for &b in &batches {
-            let sample: Vec<f32> = (0..b * per)
-                .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
-                .collect();
-            let cond: Vec<f32> = (0..b * cfg.cond_dim)
-                .map(|i| ((i * 13 % 29) as f32 / 14.0) - 1.0)
-                .collect();
-            let ts: Vec<f32> = (0..b).map(|i| (i % 100) as f32).collect();
+            let (sample, cond, ts) = inputs(b, per, cfg.cond_dim);
             let mut out = vec![0.0; b * per];
             let (distinct, reps) = time(budget, || {
                 net.forward_into(&sample, &ts, &cond, &mut out)

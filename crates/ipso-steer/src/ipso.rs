@@ -106,13 +106,14 @@ impl IpsoConfig {
             "ipso.proposals",
             "must be >= 1 (the planner baseline starts from the radial proposals alone)",
         )?;
+        let level = |v: f64| (0.0..=1.0).contains(&v);
         check(
-            self.project_level.is_finite() && (0.0..=1.0).contains(&self.project_level),
+            level(self.project_level),
             "ipso.project_level",
             "must be in [0, 1] (0: off)",
         )?;
         check(
-            self.project_plan_level.is_finite() && (0.0..=1.0).contains(&self.project_plan_level),
+            level(self.project_plan_level),
             "ipso.project_plan_level",
             "must be in [0, 1] (0: off)",
         )?;
@@ -214,13 +215,13 @@ impl<C: TaskCost> IpsoController<C> {
         let result = cem_optimize(&cfg.cem, mean, std, &elites, &mut score, ctx.rng);
         let mut best = result.best;
         if cfg.project_plan_level > 0.0 && objective == Objective::Ipso {
-            let mut pulled = p.denoise_from_level(&best, &cond, cfg.project_plan_level, ctx.rng);
+            let pulled = p.denoise_from_level(&best, &cond, cfg.project_plan_level, ctx.rng);
             let mut both = best.clone();
             both.extend_from_slice(&pulled);
             p.unnormalize_actions(&mut both);
             let g = self.cost.evaluate(ctx.plan_state, &both, h, from);
             if g[1].violations <= g[0].violations {
-                std::mem::swap(&mut best, &mut pulled);
+                best = pulled;
             }
         }
         p.unnormalize_actions(&mut best);

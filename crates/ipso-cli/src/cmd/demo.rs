@@ -1,6 +1,7 @@
 //! `ipso demo`: one maze episode with the shipped policy, written as a PNG.
 
-use super::eval_maze::{load_policy, render_trial};
+use super::eval_maze::render_trial;
+use super::run_dir::load_policy;
 use anyhow::Result;
 use clap::Args;
 use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams};

@@ -64,13 +64,6 @@ pub struct EvalMazeArgs {
     pub settings: MethodArgs,
 }
 
-/// Load a policy directory with a helpful message.
-pub fn load_policy(dir: &Path) -> Result<Arc<DiffusionPolicy>> {
-    let p = DiffusionPolicy::load(dir)
-        .with_context(|| format!("cannot load the policy in {}", dir.display()))?;
-    Ok(Arc::new(p))
-}
-
 /// Methods `ipso eval maze` knows.
 pub const METHODS: [&str; 5] = ["policy", "planner", "ipso", "phr", "guided"];
 

@@ -1,14 +1,23 @@
-//! What every evaluation's output directory shares: `methods.json` recording what made the
-//! results (so a resumed run never mixes settings or policies), and the weight fingerprint.
+//! What every evaluation and table shares: loading the policy, the output directory
+//! (`methods.json` recording what made the results, so a resumed run never mixes settings or
+//! policies; the weight fingerprint; resuming results and timings; `summary.json` and
+//! `timing.json`) and the markdown/JSON table files.
 
 use anyhow::{Context, Result, bail};
-use ipso_eval::maze::TrialTiming;
+use ipso_eval::maze::{TimingSummary, TrialTiming};
 use ipso_eval::results::{TrialLine, resume_jsonl};
 use ipso_policy::DiffusionPolicy;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::path::Path;
 use std::sync::Arc;
+
+/// Load a policy directory with a helpful message.
+pub fn load_policy(dir: &Path) -> Result<Arc<DiffusionPolicy>> {
+    let p = DiffusionPolicy::load(dir)
+        .with_context(|| format!("cannot load the policy in {}", dir.display()))?;
+    Ok(Arc::new(p))
+}
 
 /// Load an evaluation's policy: on the burn reference path when `reference`, and refused
 /// unless its observation and action widths are the task's (`task` names it in the message).
@@ -18,7 +27,7 @@ pub fn load_eval_policy(
     obs_dim: usize,
     task: &str,
 ) -> Result<Arc<DiffusionPolicy>> {
-    let mut policy = super::eval_maze::load_policy(dir)?;
+    let mut policy = load_policy(dir)?;
     if reference {
         policy = Arc::new((*policy).clone().with_reference_path(true));
     }
@@ -102,20 +111,22 @@ pub fn check_same_settings(out: &Path, identity: &serde_json::Value) -> Result<(
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// Write `text` to `out/name`, naming the file when that fails.
+fn write_in(out: &Path, name: &str, text: &str) -> Result<()> {
+    let path = out.join(name);
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
 /// Write `summary.json` and `timing.json` (the wall-time summary of `timings`) into `out`;
 /// returns the timing summary.
 pub fn write_summaries(
     out: &Path,
     summary: &serde_json::Value,
-    timings: &[ipso_eval::maze::TrialTiming],
-) -> Result<ipso_eval::maze::TimingSummary> {
-    let write = |name: &str, text: String| {
-        let path = out.join(name);
-        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
-    };
-    write("summary.json", serde_json::to_string_pretty(summary)?)?;
-    let timing = ipso_eval::maze::TimingSummary::of(timings);
-    write("timing.json", serde_json::to_string_pretty(&timing)?)?;
+    timings: &[TrialTiming],
+) -> Result<TimingSummary> {
+    write_in(out, "summary.json", &serde_json::to_string_pretty(summary)?)?;
+    let timing = TimingSummary::of(timings);
+    write_in(out, "timing.json", &serde_json::to_string_pretty(&timing)?)?;
     Ok(timing)
 }
 
@@ -143,13 +154,9 @@ pub fn write_table(
     cells: &[serde_json::Value],
 ) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    std::fs::write(out.join("table.md"), md)?;
-    std::fs::write(
-        out.join("table.json"),
-        serde_json::to_string_pretty(
-            &serde_json::json!({"task": task, "seed": seed, "rows": cells}),
-        )?,
-    )?;
+    write_in(out, "table.md", md)?;
+    let json = serde_json::json!({"task": task, "seed": seed, "rows": cells});
+    write_in(out, "table.json", &serde_json::to_string_pretty(&json)?)?;
     println!("{md}");
     eprintln!("written to {}", out.join("table.md").display());
     Ok(())

@@ -104,6 +104,38 @@ fn gather_cols(x: &[f32], a_offs: &[usize], k: usize, buf: &mut Vec<f32>) {
     }
 }
 
+/// The ∂W set-up of both backward paths: ∂b accumulated, ∂Y packed as the right operand
+/// (`s.dy`), colᵀ (K, M) gathered into `s.buf`, and the row offsets of colᵀ (`s.offs`) and of
+/// ∂W (`s.offs2`).
+#[allow(clippy::too_many_arguments)]
+fn dw_setup(
+    x: &[f32],
+    a_offs: &[usize],
+    dy: &[f32],
+    c_offs: &[usize],
+    k: usize,
+    n: usize,
+    g: &mut LinGrad,
+    s: &mut GradScratch,
+) {
+    let m = a_offs.len();
+    bias_grad(&mut g.b, dy, c_offs);
+    s.dy.repack_rows(dy, c_offs, n);
+    gather_cols(x, a_offs, k, &mut s.buf);
+    s.offs.clear();
+    s.offs.extend((0..k).map(|p| p * m));
+    s.offs2.clear();
+    s.offs2.extend((0..k).map(|p| p * n));
+}
+
+/// The ∂X set-up of both backward paths: `s.buf` zeroed to (M, K) and `s.offs` its row offsets.
+fn dx_setup(m: usize, k: usize, s: &mut GradScratch) {
+    s.buf.clear();
+    s.buf.resize(m * k, 0.0);
+    s.offs.clear();
+    s.offs.extend((0..m).map(|i| i * k));
+}
+
 /// [`linear_backward`] for a convolution whose rows are planned in `groups`, skipping the
 /// terms of taps outside each group's live range.
 #[allow(clippy::too_many_arguments)]
@@ -121,13 +153,7 @@ fn grouped_backward(
     let lin = &conv.lin;
     let (k, n, ci) = (lin.k(), lin.n(), conv.c_in);
     let m = a_offs.len();
-    bias_grad(&mut g.b, dy, c_offs);
-    s.dy.repack_rows(dy, c_offs, n);
-    gather_cols(x, a_offs, k, &mut s.buf);
-    s.offs.clear();
-    s.offs.extend((0..k).map(|p| p * m));
-    s.offs2.clear();
-    s.offs2.extend((0..k).map(|p| p * n));
+    dw_setup(x, a_offs, dy, c_offs, k, n, g, s);
     for j in 0..conv.taps {
         let mut live = groups.iter().filter(|gr| gr.taps.contains(&j));
         let Some(first) = live.next() else { continue };
@@ -143,10 +169,7 @@ fn grouped_backward(
         return;
     };
     let wt = lin.transposed();
-    s.buf.clear();
-    s.buf.resize(m * k, 0.0);
-    s.offs.clear();
-    s.offs.extend((0..m).map(|i| i * k));
+    dx_setup(m, k, s);
     for gr in groups {
         let cols = gr.taps.start * ci..gr.taps.end * ci;
         let panels = (ci % NR == 0).then_some(cols.start / NR..cols.end / NR);
@@ -178,24 +201,15 @@ pub(crate) fn linear_backward(
     if m == 0 {
         return;
     }
-    bias_grad(&mut g.b, dy, c_offs);
     // ∂W += colᵀ · ∂Y with colᵀ (K, M) gathered from the input rows.
-    s.dy.repack_rows(dy, c_offs, n);
-    gather_cols(x, a_offs, k, &mut s.buf);
-    s.offs.clear();
-    s.offs.extend((0..k).map(|p| p * m));
-    s.offs2.clear();
-    s.offs2.extend((0..k).map(|p| p * n));
+    dw_setup(x, a_offs, dy, c_offs, k, n, g, s);
     s.dy.run_accumulate(&s.buf, &s.offs, &mut g.w, &s.offs2, s.split);
     // ∂X: rows of ∂Y · Wᵀ, scattered back.
     let Some(dx) = dx else {
         return;
     };
     let wt = lin.transposed();
-    s.buf.clear();
-    s.buf.resize(m * k, 0.0);
-    s.offs.clear();
-    s.offs.extend((0..m).map(|i| i * k));
+    dx_setup(m, k, s);
     wt.run(dy, c_offs, &mut s.buf, &s.offs, s.split);
     for (row, &o) in s.buf.chunks_exact(k).zip(a_offs) {
         for (d, &v) in dx[o..o + k].iter_mut().zip(row) {
