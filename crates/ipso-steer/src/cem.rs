@@ -1,6 +1,7 @@
 //! The Cross-Entropy Method over flat action sequences: sample a population around a mean,
 //! score it, refit the per-dimension Gaussian to the elites (with a floor on the spread),
-//! repeat; the first population may include given elite sequences.
+//! repeat; the first population may include given elite sequences. The sampling noise may be
+//! smoothed in time (`smooth`), so that candidates stay trajectory-like.
 
 use rand::Rng;
 use rand_distr::StandardNormal;
@@ -22,6 +23,11 @@ pub struct CemConfig {
     pub lower: f64,
     /// Upper action bound.
     pub upper: f64,
+    /// Half-width r (in time steps) of the moving average applied to each candidate's sampling
+    /// noise along time, rescaled to unit variance; 0 (default): white noise, the standard CEM.
+    /// Not written when 0, so records of runs made before the option existed still match.
+    #[serde(skip_serializing_if = "crate::ipso::is_zero")]
+    pub smooth: usize,
 }
 
 impl Default for CemConfig {
@@ -33,6 +39,7 @@ impl Default for CemConfig {
             min_std: 0.05,
             lower: -1.0,
             upper: 1.0,
+            smooth: 0,
         }
     }
 }
@@ -70,6 +77,32 @@ pub struct CemResult {
     pub best_cost: f64,
     /// Best cost after each iteration.
     pub history: Vec<f64>,
+    /// Iteration in which the best candidate was drawn (0: the first population, seeds
+    /// included).
+    pub best_iteration: usize,
+    /// True when the best candidate is one of the given seeds.
+    pub best_is_seed: bool,
+}
+
+/// Unit-variance noise for one candidate of `d` values laid out as (d / width) time steps of
+/// `width` values: white noise, moving-averaged over ±`r` steps along time and rescaled so each
+/// value keeps variance 1.
+fn candidate_noise(d: usize, width: usize, r: usize, rng: &mut impl Rng) -> Vec<f64> {
+    let white: Vec<f64> = (0..d).map(|_| rng.sample(StandardNormal)).collect();
+    if r == 0 || width == 0 || !d.is_multiple_of(width) {
+        return white;
+    }
+    let steps = d / width;
+    let mut out = vec![0.0; d];
+    for t in 0..steps {
+        let (lo, hi) = (t.saturating_sub(r), (t + r).min(steps - 1));
+        let n = (hi - lo + 1) as f64;
+        for j in 0..width {
+            let sum: f64 = (lo..=hi).map(|k| white[k * width + j]).sum();
+            out[t * width + j] = sum / n.sqrt();
+        }
+    }
+    out
 }
 
 /// Per-dimension mean and standard deviation (floored at `min_std`) of equal-width vectors.
@@ -91,9 +124,11 @@ pub fn fit_gaussian<S: AsRef<[f32]>>(elites: &[S], min_std: f64) -> (Vec<f64>, V
 }
 
 /// Minimise `score` (a batch of N flat candidates of width `mean.len()` → N costs) starting
-/// from `mean`/`std`; `seeds` are scored as part of the first population.
+/// from `mean`/`std`; `seeds` are scored as part of the first population. `step_width` is the
+/// number of values per time step (the action dimension), used by `cfg.smooth`.
 pub fn cem_optimize(
     cfg: &CemConfig,
+    step_width: usize,
     mut mean: Vec<f64>,
     mut std: Vec<f64>,
     seeds: &[Vec<f32>],
@@ -103,21 +138,24 @@ pub fn cem_optimize(
     let d = mean.len();
     let n_elite = cfg.elites.clamp(1, cfg.population.max(1));
     let mut best = (f64::INFINITY, vec![0.0f32; d]);
+    let (mut best_iteration, mut best_is_seed) = (0, false);
     let mut history = Vec::with_capacity(cfg.iterations);
     for it in 0..cfg.iterations.max(1) {
         let mut pop: Vec<f32> = Vec::with_capacity(cfg.population * d);
+        let mut n_seeds = 0;
         if it == 0 {
             for s in seeds.iter().take(cfg.population) {
                 pop.extend(
                     s.iter()
                         .map(|v| v.clamp(cfg.lower as f32, cfg.upper as f32)),
                 );
+                n_seeds += 1;
             }
         }
         while pop.len() < cfg.population * d {
+            let z = candidate_noise(d, step_width, cfg.smooth, rng);
             for j in 0..d {
-                let z: f64 = rng.sample(StandardNormal);
-                pop.push((mean[j] + std[j] * z).clamp(cfg.lower, cfg.upper) as f32);
+                pop.push((mean[j] + std[j] * z[j]).clamp(cfg.lower, cfg.upper) as f32);
             }
         }
         let costs = score(&pop);
@@ -128,6 +166,8 @@ pub fn cem_optimize(
                 costs[order[0]],
                 pop[order[0] * d..(order[0] + 1) * d].to_vec(),
             );
+            best_iteration = it;
+            best_is_seed = order[0] < n_seeds;
         }
         history.push(best.0);
         let elites: Vec<&[f32]> = order[..n_elite.min(order.len())]
@@ -140,6 +180,8 @@ pub fn cem_optimize(
         best: best.1,
         best_cost: best.0,
         history,
+        best_iteration,
+        best_is_seed,
     }
 }
 
@@ -162,6 +204,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let r = cem_optimize(
             &cfg,
+            1,
             vec![0.0; 4],
             vec![0.5; 4],
             &[],
@@ -195,6 +238,7 @@ mod tests {
         // The only good candidate is the seed; the score also checks the bounds.
         let r = cem_optimize(
             &cfg,
+            2,
             vec![0.0; 2],
             vec![5.0; 2],
             &[vec![0.9, -0.9]],
@@ -208,5 +252,39 @@ mod tests {
         );
         assert_eq!(r.best, vec![0.9, -0.9]);
         assert_eq!(r.best_cost, 0.0);
+        assert!(r.best_is_seed);
+        assert_eq!(r.best_iteration, 0);
+    }
+
+    #[test]
+    fn smoothed_noise_keeps_unit_variance_and_correlates_neighbouring_steps() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let (width, steps, r) = (2, 32, 2);
+        let (mut var, mut cov, mut far, mut n) = (0.0, 0.0, 0.0, 0.0);
+        for _ in 0..4000 {
+            let z = candidate_noise(width * steps, width, r, &mut rng);
+            // Interior steps only (the edges average fewer values).
+            for t in r..steps - r - 5 {
+                for j in 0..width {
+                    let x = z[t * width + j];
+                    var += x * x;
+                    cov += x * z[(t + 1) * width + j];
+                    far += x * z[(t + 5) * width + j];
+                    n += 1.0;
+                }
+            }
+        }
+        let (var, cov, far) = (var / n, cov / n, far / n);
+        // A 5-step moving average: variance 1, lag-1 correlation 4/5, none beyond 4 steps.
+        assert!((var - 1.0).abs() < 0.03, "variance {var}");
+        assert!((cov - 0.8).abs() < 0.03, "lag-1 covariance {cov}");
+        assert!(far.abs() < 0.03, "lag-5 covariance {far}");
+        // r = 0 is white noise.
+        let z = candidate_noise(8, 2, 0, &mut ChaCha8Rng::seed_from_u64(3));
+        let w: Vec<f64> = {
+            let mut g = ChaCha8Rng::seed_from_u64(3);
+            (0..8).map(|_| g.sample(StandardNormal)).collect()
+        };
+        assert_eq!(z, w);
     }
 }

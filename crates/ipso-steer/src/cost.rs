@@ -42,6 +42,22 @@ pub trait TaskCost: Send + Sync {
         horizon: usize,
         rng: &mut ChaCha8Rng,
     ) -> Vec<Vec<f32>>;
+
+    /// Raw observation histories like `obs_history` (To · obs_dim) that ask the policy for other
+    /// targets, `count` of them, so that its samples explore other routes (maze: the goal moved
+    /// to points at the given distances around the agent, in directions spread over the circle).
+    /// Empty (the default): the task has no target in its observation.
+    fn redirected_observations(
+        &self,
+        obs_history: &[f32],
+        plan_state: &[f64],
+        count: usize,
+        distances: &[f64],
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<f32> {
+        let _ = (obs_history, plan_state, count, distances, rng);
+        Vec::new()
+    }
 }
 
 /// Radial proposals for tasks whose actions are target positions (PushT): the radial

@@ -40,6 +40,16 @@ pub struct IpsoConfig {
     pub noise_std: f64,
     /// Policy samples added to the proposals.
     pub policy_samples: usize,
+    /// Policy samples asked for other targets (the task's redirected observations, e.g. the
+    /// maze goal moved around the agent) added to the proposals: plausible sequences that take
+    /// other routes. 0 (default): off, the proposals of the reference method. Not written
+    /// when off, so records of runs made before the option existed still match.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub redirected_samples: usize,
+    /// Distances of the redirected targets from the agent (task units, cycled). Not written
+    /// when left at the default.
+    #[serde(skip_serializing_if = "is_default_redirect")]
+    pub redirect_distances: Vec<f64>,
     /// Pull the radial proposals towards the policy before scoring them: noise each to this
     /// level (a fraction of the training steps) and denoise it with the policy
     /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
@@ -48,6 +58,21 @@ pub struct IpsoConfig {
     /// keep the pulled one unless it is predicted to hit the obstacle more often. 0 (default):
     /// off.
     pub project_plan_level: f64,
+}
+
+/// The default distances of the redirected targets (maze cells).
+fn default_redirect() -> Vec<f64> {
+    vec![2.0, 4.0]
+}
+
+/// True for distances equal to the default (left out of records).
+fn is_default_redirect(d: &[f64]) -> bool {
+    d == default_redirect().as_slice()
+}
+
+/// True for 0 (an option that is off, left out of records).
+pub(crate) fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl Default for IpsoConfig {
@@ -64,6 +89,8 @@ impl Default for IpsoConfig {
             noise_rounds: 3,
             noise_std: 0.03,
             policy_samples: 8,
+            redirected_samples: 0,
+            redirect_distances: default_redirect(),
             project_level: 0.0,
             project_plan_level: 0.0,
         }
@@ -105,6 +132,14 @@ impl IpsoConfig {
             self.proposals >= 1,
             "ipso.proposals",
             "must be >= 1 (the planner baseline starts from the radial proposals alone)",
+        )?;
+        check(
+            self.redirect_distances
+                .iter()
+                .all(|&d| d.is_finite() && d > 0.0)
+                && (self.redirected_samples == 0 || !self.redirect_distances.is_empty()),
+            "ipso.redirect_distances",
+            "need finite distances > 0 (at least one when redirected_samples > 0)",
         )?;
         let level = |v: f64| (0.0..=1.0).contains(&v);
         check(
@@ -172,6 +207,19 @@ impl<C: TaskCost> IpsoController<C> {
             .radial_proposals(ctx.plan_state, &spec, h, ctx.rng);
         if self.objective == Objective::Ipso {
             seeds.extend(policy_seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
+            if self.cfg.redirected_samples > 0 {
+                let obs = self.cost.redirected_observations(
+                    ctx.obs_history,
+                    ctx.plan_state,
+                    self.cfg.redirected_samples,
+                    &self.cfg.redirect_distances,
+                    ctx.rng,
+                );
+                if !obs.is_empty() {
+                    let seqs = p.sample(&obs, 1, ctx.rng)?;
+                    seeds.extend(seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
+                }
+            }
         }
         for s in seeds.iter_mut() {
             p.normalize_actions(s);
@@ -212,7 +260,7 @@ impl<C: TaskCost> IpsoController<C> {
             .map(|&i| seeds[i].clone())
             .collect();
         let (mean, std) = fit_gaussian(&elites, cfg.cem.min_std);
-        let result = cem_optimize(&cfg.cem, mean, std, &elites, &mut score, ctx.rng);
+        let result = cem_optimize(&cfg.cem, a, mean, std, &elites, &mut score, ctx.rng);
         let mut best = result.best;
         if cfg.project_plan_level > 0.0 && objective == Objective::Ipso {
             let pulled = p.denoise_from_level(&best, &cond, cfg.project_plan_level, ctx.rng);

@@ -22,6 +22,9 @@ pub struct MazeObstacleCost {
     pub agent_radius: f64,
     /// Margin of the smooth penalty (cells).
     pub margin: f64,
+    /// Size of the maze (rows, columns): redirected goals are kept inside its bounding box.
+    /// It says nothing about the walls, which the planners do not know.
+    pub extent: [f64; 2],
 }
 
 /// G and the smooth margin penalty of one sequence.
@@ -139,6 +142,36 @@ impl crate::cost::TaskCost for MazeObstacleCost {
             rng,
         )
     }
+
+    /// The observation is (row, col, goal row, goal col) per step: every step's goal is replaced
+    /// by a point at one of `distances` (cycled) from the agent, directions spread over the
+    /// circle from a random offset, clamped to the maze's bounding box.
+    fn redirected_observations(
+        &self,
+        obs_history: &[f32],
+        plan_state: &[f64],
+        count: usize,
+        distances: &[f64],
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Vec<f32> {
+        if distances.is_empty() || !obs_history.len().is_multiple_of(4) {
+            return Vec::new();
+        }
+        let offset: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+        let mut out = Vec::with_capacity(count * obs_history.len());
+        for i in 0..count {
+            let angle = offset + std::f64::consts::TAU * i as f64 / count as f64;
+            let d = distances[i % distances.len()];
+            let goal = [
+                (plan_state[0] + d * angle.sin()).clamp(0.0, self.extent[0] - 1.0),
+                (plan_state[1] + d * angle.cos()).clamp(0.0, self.extent[1] - 1.0),
+            ];
+            for step in obs_history.chunks_exact(4) {
+                out.extend([step[0], step[1], goal[0] as f32, goal[1] as f32]);
+            }
+        }
+        out
+    }
 }
 
 #[cfg(test)]
@@ -153,6 +186,7 @@ mod tests {
             obstacles: ObstacleSet::from_cells([(1, 3)]),
             agent_radius: 0.0,
             margin: 0.3,
+            extent: [9.0, 12.0],
         }
     }
 
@@ -172,6 +206,39 @@ mod tests {
         let c = cost().evaluate(&[1.0, 2.0], &away, 11, 1);
         assert_eq!(c[0].violations, 0.0);
         assert_eq!(c[0].margin, 0.0);
+    }
+
+    #[test]
+    fn redirected_observations_move_only_the_goal_around_the_agent() {
+        use crate::cost::TaskCost;
+        let c = cost();
+        let history = [1.0f32, 2.0, 7.0, 10.0, 1.2, 2.1, 7.0, 10.0];
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let obs = c.redirected_observations(&history, &[1.2, 2.1], 6, &[2.0, 4.0], &mut rng);
+        assert_eq!(obs.len(), 6 * history.len());
+        let mut clamped = 0;
+        for (i, h) in obs.chunks_exact(history.len()).enumerate() {
+            let steps: Vec<&[f32]> = h.chunks_exact(4).collect();
+            // Positions kept, the same goal in every step, inside the 9 x 12 box.
+            assert_eq!([steps[0][0], steps[0][1]], [1.0, 2.0]);
+            assert_eq!([steps[1][0], steps[1][1]], [1.2, 2.1]);
+            assert_eq!(steps[0][2..], steps[1][2..]);
+            let (g0, g1) = (steps[0][2] as f64, steps[0][3] as f64);
+            assert!((0.0..=8.0).contains(&g0) && (0.0..=11.0).contains(&g1));
+            let d = (g0 - 1.2).hypot(g1 - 2.1);
+            let want = [2.0, 4.0][i % 2];
+            if (d - want).abs() > 1e-5 {
+                // Only a goal pushed back into the box may be nearer.
+                assert!(d < want && (g0 == 0.0 || g1 == 0.0), "goal {i} at {d}");
+                clamped += 1;
+            }
+        }
+        assert!(clamped < 6);
+        // A task without targets in its observation (wrong width) gets none.
+        assert!(
+            c.redirected_observations(&[1.0, 2.0, 3.0], &[1.0, 2.0], 4, &[2.0], &mut rng)
+                .is_empty()
+        );
     }
 
     #[test]

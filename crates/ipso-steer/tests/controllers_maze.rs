@@ -1,6 +1,7 @@
 //! The controllers' decision rules on the shipped maze policy: IPSO switches to the planner
 //! exactly when the policy's sample is predicted to hit the obstacle; PHR executes the sample of
-//! lowest predicted G; guidance moves samples away from the obstacle.
+//! lowest predicted G; guidance moves samples away from the obstacle; redirected policy samples
+//! keep IPSO's plans out of walls more often.
 
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::ObstacleSet;
@@ -25,6 +26,7 @@ fn cost(cells: &[(usize, usize)]) -> MazeObstacleCost {
         obstacles: ObstacleSet::from_cells(cells.iter().copied()),
         agent_radius: 0.0,
         margin: 0.3,
+        extent: [9.0, 12.0],
     }
 }
 
@@ -199,5 +201,76 @@ fn guidance_moves_samples_away_from_the_obstacle() {
     assert!(
         guided_g < 0.75 * plain_g && guided_m < plain_m,
         "guided G {guided_g} vs plain {plain_g}; margin {guided_m} vs {plain_m}"
+    );
+}
+
+/// Executed steps (from index 1, `steps` of them) of raw displacements `seq` from `pos` that
+/// enter a wall of the large maze.
+fn wall_steps(seq: &[f32], pos: [f64; 2], steps: usize) -> usize {
+    let layout = ipso_envs::maze::MazeLayout::large();
+    let mut p = pos;
+    let mut n = 0;
+    for a in seq.chunks_exact(2).skip(1).take(steps) {
+        let q = [p[0] + a[0] as f64, p[1] + a[1] as f64];
+        n += usize::from(ipso_envs::maze::collision::segment_hits_wall(
+            &layout, p, q, 0.0,
+        ));
+        p = q;
+    }
+    n
+}
+
+#[test]
+fn redirected_samples_give_plans_that_keep_out_of_walls() {
+    // Walls are known to the policy alone. Radial proposals cross them and C_π at t̂ = 0.01
+    // barely notices; policy samples asked for other goals take routes that exist.
+    let p = policy();
+    let plain = IpsoConfig::default();
+    let redirected = IpsoConfig {
+        redirected_samples: 32,
+        ..plain.clone()
+    };
+    let mut walls = [0usize; 2];
+    let mut plans = 0;
+    for (agent, goal, ahead) in CASES {
+        let c = cost(&[ahead]);
+        let o = obs(agent, goal);
+        let state = [agent[0] as f64, agent[1] as f64];
+        for seed in 0..4u64 {
+            for (k, cfg) in [&plain, &redirected].into_iter().enumerate() {
+                let mut ctrl =
+                    IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso);
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let d = ctrl
+                    .decide(Context {
+                        obs_history: &o,
+                        plan_state: &state,
+                        rng: &mut rng,
+                    })
+                    .unwrap();
+                if !d.planned {
+                    continue;
+                }
+                plans += usize::from(k == 1);
+                let plan = d.samples.last().unwrap();
+                walls[k] += wall_steps(plan, state, p.meta.action_steps);
+                if k == 1 {
+                    let e = c.evaluate(&state, plan, p.horizon(), 1)[0];
+                    assert_eq!(e.violations, 0.0, "agent {agent:?} seed {seed}");
+                }
+            }
+        }
+    }
+    println!(
+        "executed steps into walls: plain {} redirected {} ({plans} plans)",
+        walls[0], walls[1]
+    );
+    assert!(plans >= 8, "the cases make IPSO plan ({plans})");
+    // Measured: 37 executed steps into walls without, 16 with (15 plans).
+    assert!(
+        walls[1] * 2 < walls[0],
+        "plain {} vs redirected {}",
+        walls[0],
+        walls[1]
     );
 }

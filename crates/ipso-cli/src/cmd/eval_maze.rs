@@ -67,10 +67,11 @@ pub struct EvalMazeArgs {
 /// Methods `ipso eval maze` knows.
 pub const METHODS: [&str; 5] = ["policy", "planner", "ipso", "phr", "guided"];
 
-/// Build the controller of a method; planners know only the obstacles.
+/// Build the controller of a method; planners know only the obstacles (and the maze's size).
 pub fn controller(
     method: &str,
     policy: &Arc<DiffusionPolicy>,
+    layout: &MazeLayout,
     obstacles: &[(usize, usize)],
     settings: &MethodSettings,
 ) -> Result<Box<dyn Controller>> {
@@ -81,6 +82,7 @@ pub fn controller(
         obstacles: ObstacleSet::from_cells(obstacles.iter().copied()),
         agent_radius: MazeParams::default().agent_radius,
         margin: settings.margin,
+        extent: [layout.rows() as f64, layout.cols() as f64],
     };
     let ipso = |objective| {
         Box::new(IpsoController::new(
@@ -148,7 +150,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
     let layout = MazeLayout::named_or_file(&a.layout)?;
     let policy = load_eval_policy(&a.policy, a.reference_unet, 4, "maze")?;
     let settings = a.settings.resolve(Task::Maze)?;
-    controller(&a.method, &policy, &[], &settings)?;
+    controller(&a.method, &policy, &layout, &[], &settings)?;
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "runs/eval/maze-{}-{}-s{}",
@@ -205,7 +207,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             env.add_obstacle(c)?;
         }
         let cells: Vec<(usize, usize)> = obstacle.into_iter().collect();
-        let mut ctrl = controller(&a.method, &policy, &cells, &settings)?;
+        let mut ctrl = controller(&a.method, &policy, &layout, &cells, &settings)?;
         let (record, trace) = run_maze_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
         eprintln!(
             "trial {:3}: {:?} -> {:?} {} in {} steps ({:.1} s)",

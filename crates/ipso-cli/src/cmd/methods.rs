@@ -115,6 +115,10 @@ pub struct MethodArgs {
     /// Override IPSO's `project_plan_level` (the plan pulled towards the policy; 0: off).
     #[arg(long)]
     pub project_plan_level: Option<f64>,
+    /// Override IPSO's `redirected_samples` (policy samples asked for other goals join the
+    /// proposals; 0: off).
+    #[arg(long)]
+    pub redirected_samples: Option<usize>,
 }
 
 impl MethodArgs {
@@ -142,6 +146,9 @@ impl MethodArgs {
         }
         if let Some(l) = self.project_plan_level {
             m.ipso.project_plan_level = l;
+        }
+        if let Some(n) = self.redirected_samples {
+            m.ipso.redirected_samples = n;
         }
         m.validate()?;
         Ok(m)
@@ -180,6 +187,7 @@ mod tests {
             methods: Some(good),
             t_hat: Some(0.05),
             project_level: Some(0.4),
+            redirected_samples: Some(16),
             ..Default::default()
         };
         let m = args.resolve(Task::Maze).unwrap();
@@ -192,6 +200,7 @@ mod tests {
             (m.ipso.project_level, m.ipso.project_plan_level),
             (0.4, 0.0)
         );
+        assert_eq!(m.ipso.redirected_samples, 16);
         // Another task keeps its own defaults under the same file.
         let p = MethodArgs {
             methods: args.methods.clone(),
@@ -209,6 +218,10 @@ mod tests {
             (
                 "[ipso]\nproject_plan_level = -0.1\n",
                 "ipso.project_plan_level",
+            ),
+            (
+                "[ipso]\nredirect_distances = [0.0]\n",
+                "ipso.redirect_distances",
             ),
         ] {
             let p = dir.join("bad.toml");

@@ -1,7 +1,9 @@
 //! `ipso table maze`: the maze row of Table 1 — every method on the same seeded trials with the
 //! obstacle on the policy's path, plus the policy without obstacle — as markdown and JSON, the
-//! reference paper's row beside it, and one extra column: IPSO with the proposals and the plan
-//! pulled towards the policy (the `project_level` options). Each column resumes independently.
+//! reference paper's row beside it, and two extra columns: IPSO with the proposals and the plan
+//! pulled towards the policy (the `project_level` options), and IPSO with policy samples asked
+//! for other goals among its proposals (`redirected_samples`). Each column resumes
+//! independently.
 
 use super::eval_maze::{EvalMazeArgs, evaluate};
 use super::methods::MethodArgs;
@@ -47,7 +49,7 @@ pub struct TableMazeArgs {
 }
 
 /// (column, method, with the obstacle, the paper's successes out of 33).
-const ROWS: [(&str, &str, bool, Option<usize>); 7] = [
+const ROWS: [(&str, &str, bool, Option<usize>); 8] = [
     ("Policy", "policy", true, Some(17)),
     ("Planner", "planner", true, Some(1)),
     ("IPSO", "ipso", true, Some(25)),
@@ -55,29 +57,38 @@ const ROWS: [(&str, &str, bool, Option<usize>); 7] = [
     ("Guided", "guided", true, Some(19)),
     ("Policy, no obstacle", "policy", false, Some(33)),
     (PROJECTED, "ipso", true, None),
+    (REDIRECTED, "ipso", true, None),
 ];
 
 /// The extra column: IPSO with proposals and plan pulled towards the policy
 /// (`configs/methods/maze_projected.toml`; levels chosen on seed 7).
 const PROJECTED: &str = "IPSO + projection";
 
+/// The other extra column: IPSO with 32 policy samples asked for goals around the agent among
+/// its proposals (`configs/methods/maze_redirected.toml`; chosen on seed 7).
+const REDIRECTED: &str = "IPSO + redirected samples";
+
 /// The method settings of a column: the table's, plus the projection levels for
-/// [`PROJECTED`] (where the table's settings leave them unset).
+/// [`PROJECTED`] and the redirected samples for [`REDIRECTED`] (where the table's settings
+/// leave them unset).
 fn column_settings(column: &str, settings: &MethodArgs) -> MethodArgs {
     let mut s = settings.clone();
     if column == PROJECTED {
         s.project_level = s.project_level.or(Some(0.4));
         s.project_plan_level = s.project_plan_level.or(Some(0.1));
     }
+    if column == REDIRECTED {
+        s.redirected_samples = s.redirected_samples.or(Some(32));
+    }
     s
 }
 
 /// The output directory name of a column.
 fn column_dir(column: &str, method: &str, obstacles: &str) -> String {
-    if column == PROJECTED {
-        format!("{method}-projected-{obstacles}")
-    } else {
-        format!("{method}-{obstacles}")
+    match column {
+        PROJECTED => format!("{method}-projected-{obstacles}"),
+        REDIRECTED => format!("{method}-redirected-{obstacles}"),
+        _ => format!("{method}-{obstacles}"),
     }
 }
 
