@@ -6,7 +6,7 @@
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::ObstacleSet;
 use ipso_policy::DiffusionPolicy;
-use ipso_steer::controller::{Context, Controller, executed_slice};
+use ipso_steer::controller::{Context, Controller, Decision, executed_slice};
 use ipso_steer::guided::{GuidedConfig, GuidedController};
 use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
 use ipso_steer::maze::MazeObstacleCost;
@@ -77,6 +77,25 @@ fn ipso_switches_exactly_when_the_policy_sample_is_predicted_to_collide() {
     }
 }
 
+/// One IPSO decision from a fresh controller, its generator seeded with `seed`.
+fn ipso_decide(
+    p: &Arc<DiffusionPolicy>,
+    c: &MazeObstacleCost,
+    cfg: &IpsoConfig,
+    o: &[f32],
+    state: [f64; 2],
+    seed: u64,
+) -> Decision {
+    let mut ctrl = IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    ctrl.decide(Context {
+        obs_history: o,
+        plan_state: &state,
+        rng: &mut rng,
+    })
+    .unwrap()
+}
+
 fn switch_rule_holds(cfg: &IpsoConfig) {
     let p = policy();
     let (mut planned, mut direct) = (0, 0);
@@ -91,16 +110,7 @@ fn switch_rule_holds(cfg: &IpsoConfig) {
                 let seqs = p.sample(&o, cfg.policy_samples, &mut probe).unwrap();
                 let first = &seqs[..p.horizon() * p.action_dim()];
                 let g = c.evaluate(&state, first, p.horizon(), 1)[0].violations;
-                let mut ctrl =
-                    IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso);
-                let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                let d = ctrl
-                    .decide(Context {
-                        obs_history: &o,
-                        plan_state: &state,
-                        rng: &mut rng,
-                    })
-                    .unwrap();
+                let d = ipso_decide(&p, &c, cfg, &o, state, seed);
                 assert_eq!(
                     d.planned,
                     g > 0.0,
@@ -238,16 +248,7 @@ fn redirected_samples_give_plans_that_keep_out_of_walls() {
         let state = [agent[0] as f64, agent[1] as f64];
         for seed in 0..4u64 {
             for (k, cfg) in [&plain, &redirected].into_iter().enumerate() {
-                let mut ctrl =
-                    IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso);
-                let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                let d = ctrl
-                    .decide(Context {
-                        obs_history: &o,
-                        plan_state: &state,
-                        rng: &mut rng,
-                    })
-                    .unwrap();
+                let d = ipso_decide(&p, &c, cfg, &o, state, seed);
                 if !d.planned {
                     continue;
                 }
