@@ -1,6 +1,8 @@
 //! IPSO and the planner-only baseline, for any task ([`crate::cost::TaskCost`]): sample the
 //! policy, predict it with the dynamics model, and when the prediction violates the obstacle
-//! (Σ G > g) run CEM on w_π · C_π + w_G · G (+ a smooth margin term) from radial proposals.
+//! (Σ G > g) run CEM on w_π · C_π + w_G · G (+ a smooth margin term) from radial proposals
+//! and the policy's samples (optionally also samples asked for other goals, and proposals
+//! pulled towards the policy).
 //! The planner baseline always runs CEM, on G alone.
 
 use crate::alignment::{AlignmentConfig, alignment_cost};
