@@ -52,6 +52,11 @@ pub struct IpsoConfig {
     /// when left at the default.
     #[serde(skip_serializing_if = "is_default_redirect")]
     pub redirect_distances: Vec<f64>,
+    /// When the previous call planned too, add its plan shifted by the executed steps (the
+    /// last action repeated at the end) to the proposals, so a detour can be continued.
+    /// false (default): off, every replan starts afresh. Not written when off.
+    #[serde(skip_serializing_if = "is_false")]
+    pub warm_start: bool,
     /// Pull the radial proposals towards the policy before scoring them: noise each to this
     /// level (a fraction of the training steps) and denoise it with the policy
     /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
@@ -70,6 +75,11 @@ fn default_redirect() -> Vec<f64> {
 /// True for distances equal to the default (left out of records).
 fn is_default_redirect(d: &[f64]) -> bool {
     d == default_redirect().as_slice()
+}
+
+/// True for an option that is off (left out of records).
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 /// True for 0 (an option that is off, left out of records).
@@ -93,6 +103,7 @@ impl Default for IpsoConfig {
             policy_samples: 8,
             redirected_samples: 0,
             redirect_distances: default_redirect(),
+            warm_start: false,
             project_level: 0.0,
             project_plan_level: 0.0,
         }
@@ -174,6 +185,20 @@ pub struct IpsoController<C: TaskCost> {
     cost: C,
     cfg: IpsoConfig,
     objective: Objective,
+    /// The previous call's plan (raw), when that call planned and `warm_start` is on.
+    last_plan: Option<Vec<f32>>,
+}
+
+/// `plan` (H, A) advanced by `steps` time steps: its tail first, the last action repeated.
+pub fn shift_plan(plan: &[f32], action_dim: usize, steps: usize) -> Vec<f32> {
+    let h = plan.len() / action_dim.max(1);
+    let k = steps.min(h);
+    let mut out = plan[k * action_dim..].to_vec();
+    let last = plan[plan.len() - action_dim..].to_vec();
+    for _ in 0..k {
+        out.extend_from_slice(&last);
+    }
+    out
 }
 
 impl<C: TaskCost> IpsoController<C> {
@@ -189,7 +214,17 @@ impl<C: TaskCost> IpsoController<C> {
             cost,
             cfg,
             objective,
+            last_plan: None,
         }
+    }
+
+    /// The previous plan advanced by the executed steps, which the next call adds to its
+    /// proposals (`warm_start`); None when off or when the last call did not plan.
+    pub fn warm_plan(&self) -> Option<Vec<f32>> {
+        let p = &self.policy;
+        self.last_plan
+            .as_ref()
+            .map(|l| shift_plan(l, p.action_dim(), p.meta.action_steps))
     }
 
     fn plan(&self, ctx: &mut Context<'_>, policy_seqs: &[f32]) -> Result<Vec<f32>, PolicyError> {
@@ -209,6 +244,7 @@ impl<C: TaskCost> IpsoController<C> {
             .radial_proposals(ctx.plan_state, &spec, h, ctx.rng);
         if self.objective == Objective::Ipso {
             seeds.extend(policy_seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
+            seeds.extend(self.warm_plan());
             if self.cfg.redirected_samples > 0 {
                 let obs = self.cost.redirected_observations(
                     ctx.obs_history,
@@ -303,6 +339,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let first = &seqs[..p.horizon() * p.action_dim()];
         let g = self.cost.evaluate(ctx.plan_state, first, p.horizon(), from)[0].violations;
         if g <= self.cfg.threshold {
+            self.last_plan = None;
             return Ok(Decision {
                 actions: executed_slice(&p, first).to_vec(),
                 samples: vec![first.to_vec()],
@@ -310,10 +347,33 @@ impl<C: TaskCost> Controller for IpsoController<C> {
             });
         }
         let best = self.plan(&mut ctx, &seqs)?;
+        if self.cfg.warm_start {
+            self.last_plan = Some(best.clone());
+        }
         Ok(Decision {
             actions: executed_slice(&p, &best).to_vec(),
             samples: vec![first.to_vec(), best],
             planned: true,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_shifted_plan_starts_with_its_tail_and_repeats_the_last_action() {
+        // Four steps of two values: (0,1) (2,3) (4,5) (6,7), advanced by 3 steps.
+        let plan = [0.0f32, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+        assert_eq!(
+            shift_plan(&plan, 2, 3),
+            [6.0, 7.0, 6.0, 7.0, 6.0, 7.0, 6.0, 7.0]
+        );
+        assert_eq!(shift_plan(&plan, 2, 0), plan);
+        assert_eq!(
+            shift_plan(&plan, 2, 9),
+            [6.0, 7.0, 6.0, 7.0, 6.0, 7.0, 6.0, 7.0]
+        );
     }
 }

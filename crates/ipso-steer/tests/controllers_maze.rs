@@ -1,7 +1,7 @@
 //! The controllers' decision rules on the shipped maze policy: IPSO switches to the planner
 //! exactly when the policy's sample is predicted to hit the obstacle; PHR executes the sample of
 //! lowest predicted G; guidance moves samples away from the obstacle; redirected policy samples
-//! keep IPSO's plans out of walls more often.
+//! keep IPSO's plans out of walls more often; warm start carries a plan over only after planning.
 
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::ObstacleSet;
@@ -274,4 +274,41 @@ fn redirected_samples_give_plans_that_keep_out_of_walls() {
         walls[0],
         walls[1]
     );
+}
+
+#[test]
+fn warm_start_keeps_the_advanced_plan_only_after_planning() {
+    let p = policy();
+    let (agent, goal, ahead) = CASES[0];
+    let o = obs(agent, goal);
+    let state = [agent[0] as f64, agent[1] as f64];
+    let cfg = IpsoConfig {
+        warm_start: true,
+        ..IpsoConfig::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let mut decide = |ctrl: &mut IpsoController<MazeObstacleCost>| {
+        ctrl.decide(Context {
+            obs_history: &o,
+            plan_state: &state,
+            rng: &mut rng,
+        })
+        .unwrap()
+    };
+    // Obstacle ahead: the call plans and the next one will start from its plan, advanced.
+    let mut ctrl = IpsoController::new(p.clone(), cost(&[ahead]), cfg.clone(), Objective::Ipso);
+    let d = decide(&mut ctrl);
+    assert!(d.planned);
+    let plan = d.samples.last().unwrap();
+    let ta = p.meta.action_steps;
+    let warm = ctrl.warm_plan().expect("a plan to continue");
+    assert_eq!(warm[..plan.len() - 2 * ta], plan[2 * ta..]);
+    // No obstacle: the policy acts and nothing is carried over.
+    let mut free = IpsoController::new(p.clone(), cost(&[]), cfg, Objective::Ipso);
+    assert!(!decide(&mut free).planned);
+    assert!(free.warm_plan().is_none());
+    // Off: never carried over.
+    let mut off = IpsoController::new(p, cost(&[ahead]), IpsoConfig::default(), Objective::Ipso);
+    assert!(decide(&mut off).planned);
+    assert!(off.warm_plan().is_none());
 }
