@@ -26,7 +26,7 @@ pub struct CemConfig {
     /// Half-width r (in time steps) of the moving average applied to each candidate's sampling
     /// noise along time, rescaled to unit variance; 0 (default): white noise, the standard CEM.
     /// Not written when 0, so records of runs made before the option existed still match.
-    #[serde(skip_serializing_if = "crate::ipso::is_zero")]
+    #[serde(skip_serializing_if = "crate::is_zero")]
     pub smooth: usize,
 }
 

@@ -46,7 +46,8 @@ pub trait TaskCost: Send + Sync {
     /// Raw observation histories like `obs_history` (To · obs_dim) that ask the policy for other
     /// targets, `count` of them, so that its samples explore other routes (maze: the goal moved
     /// to points at the given distances around the agent, in directions spread over the circle).
-    /// Empty (the default): the task has no target in its observation.
+    /// Empty (the default): the task has no target in its observation. A task that implements
+    /// it also answers true to [`TaskCost::redirects`].
     fn redirected_observations(
         &self,
         obs_history: &[f32],
@@ -57,6 +58,12 @@ pub trait TaskCost: Send + Sync {
     ) -> Vec<f32> {
         let _ = (obs_history, plan_state, count, distances, rng);
         Vec::new()
+    }
+
+    /// Whether [`TaskCost::redirected_observations`] gives anything (false, the default: the
+    /// task has no target to move, and IPSO refuses `redirected_samples > 0`).
+    fn redirects(&self) -> bool {
+        false
     }
 }
 

@@ -46,7 +46,7 @@ pub struct IpsoConfig {
     /// maze goal moved around the agent) added to the proposals: plausible sequences that take
     /// other routes. 0 (default): off, the proposals of the reference method. Not written
     /// when off, so records of runs made before the option existed still match.
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "crate::is_zero")]
     pub redirected_samples: usize,
     /// Distances of the redirected targets from the agent (task units, cycled). Not written
     /// when left at the default.
@@ -55,7 +55,7 @@ pub struct IpsoConfig {
     /// When the previous call planned too, add its plan shifted by the executed steps (the
     /// last action repeated at the end) to the proposals, so a detour can be continued.
     /// false (default): off, every replan starts afresh. Not written when off.
-    #[serde(skip_serializing_if = "is_false")]
+    #[serde(skip_serializing_if = "crate::is_false")]
     pub warm_start: bool,
     /// Pull the radial proposals towards the policy before scoring them: noise each to this
     /// level (a fraction of the training steps) and denoise it with the policy
@@ -75,16 +75,6 @@ fn default_redirect() -> Vec<f64> {
 /// True for distances equal to the default (left out of records).
 fn is_default_redirect(d: &[f64]) -> bool {
     d == default_redirect().as_slice()
-}
-
-/// True for an option that is off (left out of records).
-fn is_false(b: &bool) -> bool {
-    !*b
-}
-
-/// True for 0 (an option that is off, left out of records).
-pub(crate) fn is_zero(n: &usize) -> bool {
-    *n == 0
 }
 
 impl Default for IpsoConfig {
@@ -202,20 +192,28 @@ pub fn shift_plan(plan: &[f32], action_dim: usize, steps: usize) -> Vec<f32> {
 }
 
 impl<C: TaskCost> IpsoController<C> {
-    /// Build a controller for `objective`.
+    /// Build a controller for `objective`; refuses settings that fail
+    /// [`IpsoConfig::validate`] or that the task cannot serve (`redirected_samples` for a task
+    /// without [`TaskCost::redirects`]), with a message naming the setting.
     pub fn new(
         policy: Arc<DiffusionPolicy>,
         cost: C,
         cfg: IpsoConfig,
         objective: Objective,
-    ) -> Self {
-        Self {
+    ) -> Result<Self, String> {
+        cfg.validate()?;
+        crate::check(
+            cfg.redirected_samples == 0 || cost.redirects(),
+            "ipso.redirected_samples",
+            "this task has no target in its observation to redirect (use 0)",
+        )?;
+        Ok(Self {
             policy,
             cost,
             cfg,
             objective,
             last_plan: None,
-        }
+        })
     }
 
     /// The previous plan advanced by the executed steps, which the next call adds to its

@@ -146,6 +146,10 @@ impl crate::cost::TaskCost for MazeObstacleCost {
     /// The observation is (row, col, goal row, goal col) per step: every step's goal is replaced
     /// by a point at one of `distances` (cycled) from the agent, directions spread over the
     /// circle from a random offset, clamped to the maze's bounding box.
+    fn redirects(&self) -> bool {
+        true
+    }
+
     fn redirected_observations(
         &self,
         obs_history: &[f32],

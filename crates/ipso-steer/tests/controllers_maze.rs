@@ -86,7 +86,7 @@ fn ipso_decide(
     state: [f64; 2],
     seed: u64,
 ) -> Decision {
-    let mut ctrl = IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso);
+    let mut ctrl = IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     ctrl.decide(Context {
         obs_history: o,
@@ -296,7 +296,8 @@ fn warm_start_keeps_the_advanced_plan_only_after_planning() {
         .unwrap()
     };
     // Obstacle ahead: the call plans and the next one will start from its plan, advanced.
-    let mut ctrl = IpsoController::new(p.clone(), cost(&[ahead]), cfg.clone(), Objective::Ipso);
+    let mut ctrl =
+        IpsoController::new(p.clone(), cost(&[ahead]), cfg.clone(), Objective::Ipso).unwrap();
     let d = decide(&mut ctrl);
     assert!(d.planned);
     let plan = d.samples.last().unwrap();
@@ -304,11 +305,58 @@ fn warm_start_keeps_the_advanced_plan_only_after_planning() {
     let warm = ctrl.warm_plan().expect("a plan to continue");
     assert_eq!(warm[..plan.len() - 2 * ta], plan[2 * ta..]);
     // No obstacle: the policy acts and nothing is carried over.
-    let mut free = IpsoController::new(p.clone(), cost(&[]), cfg, Objective::Ipso);
+    let mut free = IpsoController::new(p.clone(), cost(&[]), cfg, Objective::Ipso).unwrap();
     assert!(!decide(&mut free).planned);
     assert!(free.warm_plan().is_none());
     // Off: never carried over.
-    let mut off = IpsoController::new(p, cost(&[ahead]), IpsoConfig::default(), Objective::Ipso);
+    let mut off =
+        IpsoController::new(p, cost(&[ahead]), IpsoConfig::default(), Objective::Ipso).unwrap();
     assert!(decide(&mut off).planned);
     assert!(off.warm_plan().is_none());
+}
+
+/// The maze cost without its goal redirection, as a task with no target in its observation.
+struct NoTarget(MazeObstacleCost);
+
+impl ipso_steer::TaskCost for NoTarget {
+    fn evaluate(
+        &self,
+        plan_state: &[f64],
+        raw: &[f32],
+        horizon: usize,
+        from: usize,
+    ) -> Vec<ipso_steer::EnvCost> {
+        self.0.evaluate(plan_state, raw, horizon, from)
+    }
+
+    fn radial_proposals(
+        &self,
+        plan_state: &[f64],
+        spec: &ipso_steer::ProposalSpec<'_>,
+        horizon: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<Vec<f32>> {
+        self.0.radial_proposals(plan_state, spec, horizon, rng)
+    }
+}
+
+#[test]
+fn building_ipso_refuses_settings_the_task_cannot_serve() {
+    let p = policy();
+    let redirected = IpsoConfig {
+        redirected_samples: 4,
+        ..IpsoConfig::default()
+    };
+    let build = |c: NoTarget, cfg: &IpsoConfig| {
+        IpsoController::new(p.clone(), c, cfg.clone(), Objective::Ipso).map(|_| ())
+    };
+    let err = build(NoTarget(cost(&[])), &redirected).unwrap_err();
+    assert!(err.contains("ipso.redirected_samples"), "{err}");
+    assert!(build(NoTarget(cost(&[])), &IpsoConfig::default()).is_ok());
+    assert!(IpsoController::new(p.clone(), cost(&[]), redirected, Objective::Ipso).is_ok());
+    let bad = IpsoConfig {
+        proposals: 0,
+        ..IpsoConfig::default()
+    };
+    assert!(build(NoTarget(cost(&[])), &bad).is_err());
 }

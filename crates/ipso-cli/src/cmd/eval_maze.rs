@@ -84,18 +84,19 @@ pub fn controller(
         margin: settings.margin,
         extent: [layout.rows() as f64, layout.cols() as f64],
     };
-    let ipso = |objective| {
-        Box::new(IpsoController::new(
+    let ipso = |objective| -> Result<Box<dyn Controller>> {
+        let c = IpsoController::new(
             policy.clone(),
             cost.clone(),
             settings.ipso.clone(),
             objective,
-        )) as Box<dyn Controller>
+        );
+        Ok(Box::new(c.map_err(anyhow::Error::msg)?))
     };
     match method {
         "policy" => Ok(Box::new(PolicyController::new(policy.clone()))),
-        "planner" => Ok(ipso(Objective::PlannerOnly)),
-        "ipso" => Ok(ipso(Objective::Ipso)),
+        "planner" => ipso(Objective::PlannerOnly),
+        "ipso" => ipso(Objective::Ipso),
         "phr" => Ok(Box::new(PhrController::new(
             policy.clone(),
             cost.clone(),

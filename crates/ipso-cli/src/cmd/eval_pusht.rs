@@ -151,18 +151,14 @@ fn pusht_controller(
         agent_radius: params.agent_radius,
         margin: s.margin,
     };
-    let ipso = |objective| -> Box<dyn Controller> {
-        Box::new(IpsoController::new(
-            policy.clone(),
-            cost.clone(),
-            s.ipso.clone(),
-            objective,
-        ))
+    let ipso = |objective| -> Result<Box<dyn Controller>> {
+        let c = IpsoController::new(policy.clone(), cost.clone(), s.ipso.clone(), objective);
+        Ok(Box::new(c.map_err(anyhow::Error::msg)?))
     };
     Ok(match method {
         "policy" => Box::new(PolicyController::new(policy.clone())),
-        "planner" => ipso(Objective::PlannerOnly),
-        "ipso" => ipso(Objective::Ipso),
+        "planner" => ipso(Objective::PlannerOnly)?,
+        "ipso" => ipso(Objective::Ipso)?,
         "phr" => Box::new(PhrController::new(
             policy.clone(),
             cost.clone(),

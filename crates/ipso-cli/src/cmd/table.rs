@@ -48,53 +48,112 @@ pub struct TableMazeArgs {
     pub settings: MethodArgs,
 }
 
-/// (column, method, with the obstacle, the paper's successes out of 33).
-const ROWS: [(&str, &str, bool, Option<usize>); 8] = [
-    ("Policy", "policy", true, Some(17)),
-    ("Planner", "planner", true, Some(1)),
-    ("IPSO", "ipso", true, Some(25)),
-    ("PHR", "phr", true, Some(20)),
-    ("Guided", "guided", true, Some(19)),
-    ("Policy, no obstacle", "policy", false, Some(33)),
-    (PROJECTED, "ipso", true, None),
-    (REDIRECTED, "ipso", true, None),
+/// One column of the maze table.
+struct Column {
+    /// Heading.
+    name: &'static str,
+    /// Method (`--method`).
+    method: &'static str,
+    /// Whether the trials get the run-time obstacle.
+    with_obstacle: bool,
+    /// The reference paper's successes out of 33.
+    paper: Option<usize>,
+    /// Which IPSO options the column adds to the table's settings.
+    variant: Variant,
+}
+
+/// The method options a column adds to the table's settings (where those leave them unset).
+#[derive(Clone, Copy)]
+enum Variant {
+    /// The settings as given.
+    Plain,
+    /// Proposals and plan pulled towards the policy (`configs/methods/maze_projected.toml`;
+    /// levels chosen on seed 7).
+    Projected,
+    /// 32 policy samples asked for goals around the agent among the proposals
+    /// (`configs/methods/maze_redirected.toml`; chosen on seed 7).
+    Redirected,
+}
+
+impl Variant {
+    /// The column's method settings: the table's, plus this variant's options.
+    fn settings(self, settings: &MethodArgs) -> MethodArgs {
+        let mut s = settings.clone();
+        match self {
+            Variant::Plain => {}
+            Variant::Projected => {
+                s.project_level = s.project_level.or(Some(0.4));
+                s.project_plan_level = s.project_plan_level.or(Some(0.1));
+            }
+            Variant::Redirected => s.redirected_samples = s.redirected_samples.or(Some(32)),
+        }
+        s
+    }
+
+    /// The output directory name of a column of this variant.
+    fn dir(self, method: &str, obstacles: &str) -> String {
+        match self {
+            Variant::Plain => format!("{method}-{obstacles}"),
+            Variant::Projected => format!("{method}-projected-{obstacles}"),
+            Variant::Redirected => format!("{method}-redirected-{obstacles}"),
+        }
+    }
+}
+
+/// A column of the paper's row (no extra options).
+const fn paper_column(
+    name: &'static str,
+    method: &'static str,
+    with_obstacle: bool,
+    paper: usize,
+) -> Column {
+    Column {
+        name,
+        method,
+        with_obstacle,
+        paper: Some(paper),
+        variant: Variant::Plain,
+    }
+}
+
+/// The table's columns, left to right.
+const ROWS: [Column; 8] = [
+    paper_column("Policy", "policy", true, 17),
+    paper_column("Planner", "planner", true, 1),
+    paper_column("IPSO", "ipso", true, 25),
+    paper_column("PHR", "phr", true, 20),
+    paper_column("Guided", "guided", true, 19),
+    paper_column("Policy, no obstacle", "policy", false, 33),
+    Column {
+        name: "IPSO + projection",
+        method: "ipso",
+        with_obstacle: true,
+        paper: None,
+        variant: Variant::Projected,
+    },
+    Column {
+        name: "IPSO + redirected samples",
+        method: "ipso",
+        with_obstacle: true,
+        paper: None,
+        variant: Variant::Redirected,
+    },
 ];
 
-/// The extra column: IPSO with proposals and plan pulled towards the policy
-/// (`configs/methods/maze_projected.toml`; levels chosen on seed 7).
-const PROJECTED: &str = "IPSO + projection";
-
-/// The other extra column: IPSO with 32 policy samples asked for goals around the agent among
-/// its proposals (`configs/methods/maze_redirected.toml`; chosen on seed 7).
-const REDIRECTED: &str = "IPSO + redirected samples";
-
-/// The method settings of a column: the table's, plus the projection levels for
-/// [`PROJECTED`] and the redirected samples for [`REDIRECTED`] (where the table's settings
-/// leave them unset).
-fn column_settings(column: &str, settings: &MethodArgs) -> MethodArgs {
-    let mut s = settings.clone();
-    if column == PROJECTED {
-        s.project_level = s.project_level.or(Some(0.4));
-        s.project_plan_level = s.project_plan_level.or(Some(0.1));
+impl Column {
+    /// The `--obstacles` value of this column under the table's placement.
+    fn obstacles<'a>(&self, placement: &'a str) -> &'a str {
+        if self.with_obstacle {
+            placement
+        } else {
+            "none"
+        }
     }
-    if column == REDIRECTED {
-        s.redirected_samples = s.redirected_samples.or(Some(32));
-    }
-    s
-}
 
-/// The output directory name of a column.
-fn column_dir(column: &str, method: &str, obstacles: &str) -> String {
-    match column {
-        PROJECTED => format!("{method}-projected-{obstacles}"),
-        REDIRECTED => format!("{method}-redirected-{obstacles}"),
-        _ => format!("{method}-{obstacles}"),
+    /// The output directory name of this column under the table's placement.
+    fn dir(&self, placement: &str) -> String {
+        self.variant.dir(self.method, self.obstacles(placement))
     }
-}
-
-/// The `--obstacles` value of a column.
-fn column_obstacles(with_obstacle: bool, placement: &str) -> &str {
-    if with_obstacle { placement } else { "none" }
 }
 
 /// Build the table.
@@ -110,13 +169,13 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
         );
     }
     let mut cells = Vec::new();
-    for (column, method, with_obstacle, paper) in ROWS {
-        let obstacles = column_obstacles(with_obstacle, &a.obstacles);
-        let dir = column_dir(column, method, obstacles);
-        eprintln!("== {column}");
+    for column in &ROWS {
+        let obstacles = column.obstacles(&a.obstacles);
+        let dir = column.dir(&a.obstacles);
+        eprintln!("== {}", column.name);
         let summary = evaluate(&EvalMazeArgs {
             policy: a.policy.clone(),
-            method: method.to_string(),
+            method: column.method.to_string(),
             trials: a.trials,
             seed: a.seed,
             layout: a.layout.clone(),
@@ -124,19 +183,19 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
             render: a.render.as_ref().map(|d| d.join(&dir)),
             out: Some(out.join(&dir)),
             reference_unet: false,
-            settings: column_settings(column, &a.settings),
+            settings: column.variant.settings(&a.settings),
         })?;
         cells.push(json!({
-            "column": column,
-            "method": method,
+            "column": column.name,
+            "method": column.method,
             "obstacles": obstacles,
             "successes": summary["successes"],
             "trials": summary["trials"],
             "failures": summary["failures"],
-            "paper": paper.map_or("-".to_string(), |p| format!("{p}/33")),
+            "paper": column.paper.map_or("-".to_string(), |p| format!("{p}/33")),
         }));
     }
-    let header: Vec<&str> = ROWS.iter().map(|r| r.0).collect();
+    let header: Vec<&str> = ROWS.iter().map(|c| c.name).collect();
     let md = markdown_table(&format!("maze (seed {})", a.seed), &header, &cells);
     write_table(&out, "maze", a.seed, &md, &cells)?;
     report_timing(&out, &a.obstacles)?;
@@ -156,16 +215,14 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
 fn report_timing(out: &Path, placement: &str) -> Result<()> {
     let mut all = serde_json::Map::new();
     let mut total = 0.0;
-    for (column, method, with_obstacle, _) in ROWS {
-        let obstacles = column_obstacles(with_obstacle, placement);
-        let lines: Vec<TrialTiming> = read_jsonl(
-            &out.join(column_dir(column, method, obstacles))
-                .join("timing.jsonl"),
-        )?;
+    for column in &ROWS {
+        let lines: Vec<TrialTiming> =
+            read_jsonl(&out.join(column.dir(placement)).join("timing.jsonl"))?;
         let t = TimingSummary::of(&lines);
         total += t.total_s;
         eprintln!(
-            "{column:>20}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
+            "{:>20}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
+            column.name,
             t.total_s,
             t.median_trial_s.unwrap_or(0.0),
             t.median_planned_call_s.map_or("-".to_string(), |s| format!(
@@ -173,7 +230,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
                 t.planned_calls
             ))
         );
-        all.insert(column.to_string(), serde_json::to_value(&t)?);
+        all.insert(column.name.to_string(), serde_json::to_value(&t)?);
     }
     eprintln!("{:>20}: {total:7.1} s", "whole table");
     all.insert("total_s".to_string(), json!(total));
