@@ -142,6 +142,19 @@ impl DiffusionPolicy {
         self
     }
 
+    /// The same policy sampling with `steps` DDIM steps instead of its own `ddim_steps` (an
+    /// inference setting: the weights do not depend on it). Refused outside 1..=training steps.
+    pub fn with_ddim_steps(mut self, steps: usize) -> Result<Self> {
+        let n = self.schedule.num_train_steps();
+        if steps == 0 || steps > n {
+            return Err(PolicyError::Config(format!(
+                "ddim_steps must be in 1..={n}, got {steps}"
+            )));
+        }
+        self.meta.schedule.ddim_steps = steps;
+        Ok(self)
+    }
+
     /// Load a policy directory (`policy.json` + `model.safetensors`).
     pub fn load(dir: &Path) -> Result<Self> {
         let meta_path = dir.join(META_FILE);

@@ -212,3 +212,29 @@ fn lerobot_export_reloads_to_the_same_network() {
         .fold(0.0f32, f32::max);
     assert!(worst <= 1e-5, "fast vs burn: {worst}");
 }
+
+#[test]
+fn ddim_step_counts_outside_the_schedule_are_refused() {
+    use rand::SeedableRng;
+    let policy = lerobot_style_policy();
+    for bad in [0, 101] {
+        match policy.clone().with_ddim_steps(bad) {
+            Err(PolicyError::Config(m)) => assert!(m.contains("ddim_steps"), "{m}"),
+            Err(other) => panic!("{bad} steps: not a config error: {other}"),
+            Ok(_) => panic!("{bad} steps accepted"),
+        }
+    }
+    let obs = vec![100.0f32; 40];
+    let draw = |p: &DiffusionPolicy| {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        p.sample(&obs, 2, &mut rng).unwrap()
+    };
+    // The default count (10) reproduces the policy's own sampling; another count changes it.
+    assert_eq!(
+        draw(&policy.clone().with_ddim_steps(10).unwrap()),
+        draw(&policy)
+    );
+    let fifty = policy.clone().with_ddim_steps(50).unwrap();
+    assert_eq!(fifty.meta.schedule.ddim_steps, 50);
+    assert_ne!(draw(&fifty), draw(&policy));
+}

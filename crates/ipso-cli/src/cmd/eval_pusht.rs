@@ -72,6 +72,10 @@ pub struct EvalPushTArgs {
     /// (slower, same results to 1e-5): to time what the fast path saves.
     #[arg(long)]
     pub reference_unet: bool,
+    /// Sample the policy with this many DDIM steps instead of its own `ddim_steps` (in
+    /// policy.json; the shipped PushT policy: 50).
+    #[arg(long)]
+    pub ddim_steps: Option<usize>,
     /// Method settings (PushT defaults: pixel margins and speeds).
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -201,7 +205,10 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     if a.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
-    let policy = load_eval_policy(&a.policy, a.reference_unet, 20, "keypoint PushT")?;
+    let mut policy = load_eval_policy(&a.policy, a.reference_unet, 20, "keypoint PushT")?;
+    if let Some(steps) = a.ddim_steps {
+        policy = Arc::new((*policy).clone().with_ddim_steps(steps)?);
+    }
     let settings = a.settings.resolve(Task::PushT)?;
     let (model, model_file) = PlanningModel::load(&a.model)?;
     pusht_controller(&a.method, &policy, &model, &[], &settings)?;
@@ -225,6 +232,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
             "model": a.model,
             "model_weights_fnv1a": model_file.as_deref().map(file_fingerprint).transpose()?,
             "reference_unet": a.reference_unet,
+            "policy_ddim_steps": policy.meta.schedule.ddim_steps,
             "settings": settings,
         }),
     )?;

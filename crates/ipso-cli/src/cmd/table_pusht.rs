@@ -80,6 +80,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             render_count: 3,
             out: Some(dir.clone()),
             reference_unet: false,
+            ddim_steps: None,
             settings: a.settings.clone(),
         })?;
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
