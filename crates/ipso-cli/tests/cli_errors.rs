@@ -144,3 +144,34 @@ fn eval_pusht_rejects_bad_options_and_a_maze_policy() {
     assert_eq!(code, 1);
     assert!(err.contains("--jobs"), "{err}");
 }
+
+#[test]
+fn pusht_settings_the_policy_or_task_cannot_serve() {
+    let policy = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/pusht");
+    let out = scratch("pusht-settings");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "pusht",
+            "--policy",
+            policy,
+            "--method",
+            "ipso",
+            "--model",
+            "oracle",
+            "--trials",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        ipso(&args)
+    };
+    // PushT has no goal in its observation to redirect.
+    let (code, err) = run(&["--redirected-samples", "4"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("ipso.redirected_samples"), "{err}");
+    let (code, err) = run(&["--ddim-steps", "0"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("ddim_steps"), "{err}");
+}

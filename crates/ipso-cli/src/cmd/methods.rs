@@ -150,11 +150,6 @@ impl MethodArgs {
         if let Some(n) = self.redirected_samples {
             m.ipso.redirected_samples = n;
         }
-        if task == Task::PushT && m.ipso.redirected_samples > 0 {
-            bail!(
-                "ipso.redirected_samples: PushT has no goal in its observation to redirect (maze only; use 0)"
-            );
-        }
         m.validate()?;
         Ok(m)
     }
@@ -215,13 +210,6 @@ mod tests {
         .unwrap();
         assert_eq!((p.margin, p.ipso.w_align), (10.0, 20.0));
         assert_eq!(p.ipso.speeds, [8.0, 15.0]);
-        let err = MethodArgs {
-            redirected_samples: Some(4),
-            ..Default::default()
-        }
-        .resolve(Task::PushT)
-        .unwrap_err();
-        assert!(err.to_string().contains("redirected_samples"), "{err}");
         for (text, needle) in [
             ("[ipso]\nw_algin = 1.0\n", "w_algin"),
             ("[ipso.cem]\nelites = 0\n", "cem.elites"),
