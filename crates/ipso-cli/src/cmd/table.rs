@@ -221,7 +221,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
         let t = TimingSummary::of(&lines);
         total += t.total_s;
         eprintln!(
-            "{:>20}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
+            "{:>25}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
             column.name,
             t.total_s,
             t.median_trial_s.unwrap_or(0.0),
@@ -232,7 +232,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
         );
         all.insert(column.name.to_string(), serde_json::to_value(&t)?);
     }
-    eprintln!("{:>20}: {total:7.1} s", "whole table");
+    eprintln!("{:>25}: {total:7.1} s", "whole table");
     all.insert("total_s".to_string(), json!(total));
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&all)?)?;
     Ok(())
