@@ -60,6 +60,19 @@ pub trait TaskCost: Send + Sync {
         Vec::new()
     }
 
+    /// `obs_history` asking for the same target as `redirected` (one history of
+    /// [`TaskCost::redirected_observations`]), or None once the agent in `plan_state` has
+    /// reached that target (and always None, the default, for tasks that do not redirect).
+    fn keep_target(
+        &self,
+        obs_history: &[f32],
+        plan_state: &[f64],
+        redirected: &[f32],
+    ) -> Option<Vec<f32>> {
+        let _ = (obs_history, plan_state, redirected);
+        None
+    }
+
     /// Whether [`TaskCost::redirected_observations`] gives anything (false, the default: the
     /// task has no target to move, and IPSO refuses `redirected_samples > 0`).
     fn redirects(&self) -> bool {

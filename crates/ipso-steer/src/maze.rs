@@ -150,6 +150,26 @@ impl crate::cost::TaskCost for MazeObstacleCost {
         true
     }
 
+    /// Reached: the agent within half a cell of the redirected goal.
+    fn keep_target(
+        &self,
+        obs_history: &[f32],
+        plan_state: &[f64],
+        redirected: &[f32],
+    ) -> Option<Vec<f32>> {
+        if redirected.len() < 4 || !obs_history.len().is_multiple_of(4) {
+            return None;
+        }
+        let goal = &redirected[redirected.len() - 2..];
+        let dist = (plan_state[0] - goal[0] as f64).hypot(plan_state[1] - goal[1] as f64);
+        (dist >= 0.5).then(|| {
+            obs_history
+                .chunks_exact(4)
+                .flat_map(|step| [step[0], step[1], goal[0], goal[1]])
+                .collect()
+        })
+    }
+
     fn redirected_observations(
         &self,
         obs_history: &[f32],
@@ -243,6 +263,20 @@ mod tests {
             c.redirected_observations(&[1.0, 2.0, 3.0], &[1.0, 2.0], 4, &[2.0], &mut rng)
                 .is_empty()
         );
+    }
+
+    #[test]
+    fn a_kept_target_follows_the_agent_until_it_is_reached() {
+        use crate::cost::TaskCost;
+        let c = cost();
+        // A redirected history asking for the goal (3, 2); the agent has since moved on.
+        let redirected = [1.0f32, 2.0, 3.0, 2.0, 1.2, 2.0, 3.0, 2.0];
+        let now = [1.4f32, 2.0, 7.0, 10.0, 1.6, 2.0, 7.0, 10.0];
+        let kept = c.keep_target(&now, &[1.6, 2.0], &redirected).unwrap();
+        assert_eq!(kept, [1.4, 2.0, 3.0, 2.0, 1.6, 2.0, 3.0, 2.0]);
+        // Within half a cell of (3, 2): reached, nothing kept.
+        assert!(c.keep_target(&now, &[2.6, 2.1], &redirected).is_none());
+        assert!(c.keep_target(&now, &[2.4, 2.0], &redirected).is_some());
     }
 
     #[test]

@@ -5,160 +5,19 @@
 //! pulled towards the policy).
 //! The planner baseline always runs CEM, on G alone.
 
-use crate::alignment::{AlignmentConfig, alignment_cost};
-use crate::cem::{CemConfig, cem_optimize, fit_gaussian};
+mod config;
+
+pub use config::IpsoConfig;
+
+use crate::alignment::alignment_cost;
+use crate::cem::{cem_optimize, fit_gaussian};
 use crate::controller::{Context, Controller, Decision, executed_slice};
 use crate::cost::{ProposalSpec, TaskCost};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use std::sync::Arc;
-
-/// Settings of IPSO (and of the planner baseline, which ignores the alignment part).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct IpsoConfig {
-    /// Switch threshold g on Σ G of the policy's sample (0: any predicted violation).
-    pub threshold: f64,
-    /// Weight of C_π.
-    pub w_align: f64,
-    /// Weight of G (predicted obstacle steps).
-    pub w_env: f64,
-    /// Weight of the smooth obstacle-margin penalty.
-    pub w_margin: f64,
-    /// The alignment cost.
-    pub alignment: AlignmentConfig,
-    /// CEM.
-    pub cem: CemConfig,
-    /// Radial proposals.
-    pub proposals: usize,
-    /// Speeds of the radial proposals (raw units per step).
-    pub speeds: Vec<f64>,
-    /// Noise rounds applied to the proposals.
-    pub noise_rounds: usize,
-    /// Per-step noise of a round (raw units).
-    pub noise_std: f64,
-    /// Policy samples added to the proposals.
-    pub policy_samples: usize,
-    /// Policy samples asked for other targets (the task's redirected observations, e.g. the
-    /// maze goal moved around the agent) added to the proposals: plausible sequences that take
-    /// other routes. 0 (default): off, the proposals of the reference method. Not written
-    /// when off, so records of runs made before the option existed still match.
-    #[serde(skip_serializing_if = "crate::is_zero")]
-    pub redirected_samples: usize,
-    /// Distances of the redirected targets from the agent (task units, cycled). Not written
-    /// when left at the default.
-    #[serde(skip_serializing_if = "is_default_redirect")]
-    pub redirect_distances: Vec<f64>,
-    /// When the previous call planned too, add its plan shifted by the executed steps (the
-    /// last action repeated at the end) to the proposals, so a detour can be continued.
-    /// false (default): off, every replan starts afresh. Not written when off.
-    #[serde(skip_serializing_if = "crate::is_false")]
-    pub warm_start: bool,
-    /// Pull the radial proposals towards the policy before scoring them: noise each to this
-    /// level (a fraction of the training steps) and denoise it with the policy
-    /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
-    pub project_level: f64,
-    /// Pull CEM's best sequence towards the policy the same way before it is executed, and
-    /// keep the pulled one unless it is predicted to hit the obstacle more often. 0 (default):
-    /// off.
-    pub project_plan_level: f64,
-}
-
-/// The default distances of the redirected targets (maze cells).
-fn default_redirect() -> Vec<f64> {
-    vec![2.0, 4.0]
-}
-
-/// True for distances equal to the default (left out of records).
-fn is_default_redirect(d: &[f64]) -> bool {
-    d == default_redirect().as_slice()
-}
-
-impl Default for IpsoConfig {
-    fn default() -> Self {
-        Self {
-            threshold: 0.0,
-            w_align: 1.0,
-            w_env: 10.0,
-            w_margin: 1.0,
-            alignment: AlignmentConfig::default(),
-            cem: CemConfig::default(),
-            proposals: 64,
-            speeds: vec![0.1, 0.15],
-            noise_rounds: 3,
-            noise_std: 0.03,
-            policy_samples: 8,
-            redirected_samples: 0,
-            redirect_distances: default_redirect(),
-            warm_start: false,
-            project_level: 0.0,
-            project_plan_level: 0.0,
-        }
-    }
-}
-
-impl IpsoConfig {
-    /// Check the settings; the message names the bad one.
-    pub fn validate(&self) -> Result<(), String> {
-        use crate::check;
-        let weight = |v: f64| v.is_finite() && v >= 0.0;
-        check(
-            self.threshold.is_finite(),
-            "ipso.threshold",
-            "must be finite",
-        )?;
-        check(
-            weight(self.w_align),
-            "ipso.w_align",
-            "must be finite and >= 0",
-        )?;
-        check(weight(self.w_env), "ipso.w_env", "must be finite and >= 0")?;
-        check(
-            weight(self.w_margin),
-            "ipso.w_margin",
-            "must be finite and >= 0",
-        )?;
-        check(
-            !self.speeds.is_empty() && self.speeds.iter().all(|&s| s.is_finite() && s > 0.0),
-            "ipso.speeds",
-            "need at least one finite speed > 0",
-        )?;
-        check(
-            self.noise_std.is_finite() && self.noise_std >= 0.0,
-            "ipso.noise_std",
-            "must be finite and >= 0",
-        )?;
-        check(
-            self.proposals >= 1,
-            "ipso.proposals",
-            "must be >= 1 (the planner baseline starts from the radial proposals alone)",
-        )?;
-        check(
-            self.redirect_distances
-                .iter()
-                .all(|&d| d.is_finite() && d > 0.0)
-                && (self.redirected_samples == 0 || !self.redirect_distances.is_empty()),
-            "ipso.redirect_distances",
-            "need finite distances > 0 (at least one when redirected_samples > 0)",
-        )?;
-        let level = |v: f64| (0.0..=1.0).contains(&v);
-        check(
-            level(self.project_level),
-            "ipso.project_level",
-            "must be in [0, 1] (0: off)",
-        )?;
-        check(
-            level(self.project_plan_level),
-            "ipso.project_plan_level",
-            "must be in [0, 1] (0: off)",
-        )?;
-        self.alignment.validate()?;
-        self.cem.validate()
-    }
-}
 
 /// Which objective CEM minimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -177,6 +36,9 @@ pub struct IpsoController<C: TaskCost> {
     objective: Objective,
     /// The previous call's plan (raw), when that call planned and `warm_start` is on.
     last_plan: Option<Vec<f32>>,
+    /// The redirected observation history whose sample the planner chose, and how many more
+    /// replans may follow its target (`commit_replans`).
+    committed: Option<(Vec<f32>, usize)>,
 }
 
 /// `plan` (H, A) advanced by `steps` time steps: its tail first, the last action repeated.
@@ -213,6 +75,7 @@ impl<C: TaskCost> IpsoController<C> {
             cfg,
             objective,
             last_plan: None,
+            committed: None,
         })
     }
 
@@ -225,7 +88,50 @@ impl<C: TaskCost> IpsoController<C> {
             .map(|l| shift_plan(l, p.action_dim(), p.meta.action_steps))
     }
 
-    fn plan(&self, ctx: &mut Context<'_>, policy_seqs: &[f32]) -> Result<Vec<f32>, PolicyError> {
+    /// The committed redirected observation history and the replans it may still be followed
+    /// for (`commit_replans`), if the last planned call chose a redirected sample.
+    pub fn committed(&self) -> Option<(&[f32], usize)> {
+        self.committed.as_ref().map(|(o, n)| (o.as_slice(), *n))
+    }
+
+    /// With a committed target (`commit_replans`): a policy sample asked for it, executed when
+    /// it is predicted free of the obstacle. None (and the commitment dropped) once the target
+    /// is reached, the replans are used up, or the sample would hit the obstacle.
+    fn follow_committed(&mut self, ctx: &mut Context<'_>) -> Result<Option<Decision>, PolicyError> {
+        let Some((target, left)) = self.committed.take() else {
+            return Ok(None);
+        };
+        let Some(obs) = self
+            .cost
+            .keep_target(ctx.obs_history, ctx.plan_state, &target)
+            .filter(|_| left > 0)
+        else {
+            return Ok(None);
+        };
+        let p = self.policy.clone();
+        let seq = p.sample(&obs, 1, ctx.rng)?;
+        let g = self
+            .cost
+            .evaluate(ctx.plan_state, &seq, p.horizon(), p.meta.obs_steps - 1)[0]
+            .violations;
+        if g > self.cfg.threshold {
+            return Ok(None);
+        }
+        self.committed = Some((target, left - 1));
+        self.last_plan = None;
+        Ok(Some(Decision {
+            actions: executed_slice(&p, &seq).to_vec(),
+            samples: vec![seq],
+            planned: false,
+        }))
+    }
+
+    /// CEM's plan (raw), and the redirected observation history whose sample it is, if any.
+    fn plan(
+        &self,
+        ctx: &mut Context<'_>,
+        policy_seqs: &[f32],
+    ) -> Result<(Vec<f32>, Option<Vec<f32>>), PolicyError> {
         let p = &self.policy;
         let (h, a) = (p.horizon(), p.action_dim());
         let from = p.meta.obs_steps - 1;
@@ -240,6 +146,8 @@ impl<C: TaskCost> IpsoController<C> {
         let mut seeds = self
             .cost
             .radial_proposals(ctx.plan_state, &spec, h, ctx.rng);
+        // Indices of the redirected samples in `seeds`, and their observation histories.
+        let mut redirected = (0, Vec::new());
         if self.objective == Objective::Ipso {
             seeds.extend(policy_seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
             seeds.extend(self.warm_plan());
@@ -253,6 +161,7 @@ impl<C: TaskCost> IpsoController<C> {
                 );
                 if !obs.is_empty() {
                     let seqs = p.sample(&obs, 1, ctx.rng)?;
+                    redirected = (seeds.len(), obs);
                     seeds.extend(seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
                 }
             }
@@ -298,6 +207,16 @@ impl<C: TaskCost> IpsoController<C> {
         let (mean, std) = fit_gaussian(&elites, cfg.cem.min_std);
         let result = cem_optimize(&cfg.cem, a, mean, std, &elites, &mut score, ctx.rng);
         let mut best = result.best;
+        let width = ctx.obs_history.len();
+        let chosen = (result.best_is_seed && !redirected.1.is_empty())
+            .then(|| {
+                let (start, obs) = &redirected;
+                let n = obs.len() / width;
+                (0..n)
+                    .find(|&j| seeds[start + j] == best)
+                    .map(|j| obs[j * width..(j + 1) * width].to_vec())
+            })
+            .flatten();
         if cfg.project_plan_level > 0.0 && objective == Objective::Ipso {
             let pulled = p.denoise_from_level(&best, &cond, cfg.project_plan_level, ctx.rng);
             let mut both = best.clone();
@@ -309,7 +228,7 @@ impl<C: TaskCost> IpsoController<C> {
             }
         }
         p.unnormalize_actions(&mut best);
-        Ok(best)
+        Ok((best, chosen))
     }
 }
 
@@ -325,7 +244,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let p = self.policy.clone();
         let from = p.meta.obs_steps - 1;
         if self.objective == Objective::PlannerOnly {
-            let best = self.plan(&mut ctx, &[])?;
+            let (best, _) = self.plan(&mut ctx, &[])?;
             return Ok(Decision {
                 actions: executed_slice(&p, &best).to_vec(),
                 samples: vec![best],
@@ -333,6 +252,9 @@ impl<C: TaskCost> Controller for IpsoController<C> {
             });
         }
         let n = self.cfg.policy_samples.max(1);
+        if let Some(d) = self.follow_committed(&mut ctx)? {
+            return Ok(d);
+        }
         let seqs = p.sample(ctx.obs_history, n, ctx.rng)?;
         let first = &seqs[..p.horizon() * p.action_dim()];
         let g = self.cost.evaluate(ctx.plan_state, first, p.horizon(), from)[0].violations;
@@ -344,7 +266,10 @@ impl<C: TaskCost> Controller for IpsoController<C> {
                 planned: false,
             });
         }
-        let best = self.plan(&mut ctx, &seqs)?;
+        let (best, chosen) = self.plan(&mut ctx, &seqs)?;
+        self.committed = chosen
+            .filter(|_| self.cfg.commit_replans > 0)
+            .map(|obs| (obs, self.cfg.commit_replans));
         if self.cfg.warm_start {
             self.last_plan = Some(best.clone());
         }

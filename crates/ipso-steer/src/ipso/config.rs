@@ -1,0 +1,162 @@
+//! The settings of IPSO and of the planner baseline ([`IpsoConfig`]): costs' weights, the
+//! alignment cost, CEM, the proposals and the optional extras, with their checks.
+
+use crate::alignment::AlignmentConfig;
+use crate::cem::CemConfig;
+use serde::{Deserialize, Serialize};
+
+/// Settings of IPSO (and of the planner baseline, which ignores the alignment part).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IpsoConfig {
+    /// Switch threshold g on Σ G of the policy's sample (0: any predicted violation).
+    pub threshold: f64,
+    /// Weight of C_π.
+    pub w_align: f64,
+    /// Weight of G (predicted obstacle steps).
+    pub w_env: f64,
+    /// Weight of the smooth obstacle-margin penalty.
+    pub w_margin: f64,
+    /// The alignment cost.
+    pub alignment: AlignmentConfig,
+    /// CEM.
+    pub cem: CemConfig,
+    /// Radial proposals.
+    pub proposals: usize,
+    /// Speeds of the radial proposals (raw units per step).
+    pub speeds: Vec<f64>,
+    /// Noise rounds applied to the proposals.
+    pub noise_rounds: usize,
+    /// Per-step noise of a round (raw units).
+    pub noise_std: f64,
+    /// Policy samples added to the proposals.
+    pub policy_samples: usize,
+    /// Policy samples asked for other targets (the task's redirected observations, e.g. the
+    /// maze goal moved around the agent) added to the proposals: plausible sequences that take
+    /// other routes. 0 (default): off, the proposals of the reference method. Not written
+    /// when off, so records of runs made before the option existed still match.
+    #[serde(skip_serializing_if = "crate::is_zero")]
+    pub redirected_samples: usize,
+    /// Distances of the redirected targets from the agent (task units, cycled). Not written
+    /// when left at the default.
+    #[serde(skip_serializing_if = "is_default_redirect")]
+    pub redirect_distances: Vec<f64>,
+    /// When the previous call planned too, add its plan shifted by the executed steps (the
+    /// last action repeated at the end) to the proposals, so a detour can be continued.
+    /// false (default): off, every replan starts afresh. Not written when off.
+    #[serde(skip_serializing_if = "crate::is_false")]
+    pub warm_start: bool,
+    /// When CEM's best sequence is a redirected sample, keep asking the policy for that
+    /// sample's target at up to this many following replans (while the agent has not reached
+    /// it and the sample is predicted free of the obstacle), so a detour is followed through
+    /// instead of turning back. 0 (default): off. Not written when off.
+    #[serde(skip_serializing_if = "crate::is_zero")]
+    pub commit_replans: usize,
+    /// Pull the radial proposals towards the policy before scoring them: noise each to this
+    /// level (a fraction of the training steps) and denoise it with the policy
+    /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
+    pub project_level: f64,
+    /// Pull CEM's best sequence towards the policy the same way before it is executed, and
+    /// keep the pulled one unless it is predicted to hit the obstacle more often. 0 (default):
+    /// off.
+    pub project_plan_level: f64,
+}
+
+/// The default distances of the redirected targets (maze cells).
+fn default_redirect() -> Vec<f64> {
+    vec![2.0, 4.0]
+}
+
+/// True for distances equal to the default (left out of records).
+fn is_default_redirect(d: &[f64]) -> bool {
+    d == default_redirect().as_slice()
+}
+
+impl Default for IpsoConfig {
+    fn default() -> Self {
+        Self {
+            threshold: 0.0,
+            w_align: 1.0,
+            w_env: 10.0,
+            w_margin: 1.0,
+            alignment: AlignmentConfig::default(),
+            cem: CemConfig::default(),
+            proposals: 64,
+            speeds: vec![0.1, 0.15],
+            noise_rounds: 3,
+            noise_std: 0.03,
+            policy_samples: 8,
+            redirected_samples: 0,
+            redirect_distances: default_redirect(),
+            warm_start: false,
+            commit_replans: 0,
+            project_level: 0.0,
+            project_plan_level: 0.0,
+        }
+    }
+}
+
+impl IpsoConfig {
+    /// Check the settings; the message names the bad one.
+    pub fn validate(&self) -> Result<(), String> {
+        use crate::check;
+        let weight = |v: f64| v.is_finite() && v >= 0.0;
+        check(
+            self.threshold.is_finite(),
+            "ipso.threshold",
+            "must be finite",
+        )?;
+        check(
+            weight(self.w_align),
+            "ipso.w_align",
+            "must be finite and >= 0",
+        )?;
+        check(weight(self.w_env), "ipso.w_env", "must be finite and >= 0")?;
+        check(
+            weight(self.w_margin),
+            "ipso.w_margin",
+            "must be finite and >= 0",
+        )?;
+        check(
+            !self.speeds.is_empty() && self.speeds.iter().all(|&s| s.is_finite() && s > 0.0),
+            "ipso.speeds",
+            "need at least one finite speed > 0",
+        )?;
+        check(
+            self.noise_std.is_finite() && self.noise_std >= 0.0,
+            "ipso.noise_std",
+            "must be finite and >= 0",
+        )?;
+        check(
+            self.proposals >= 1,
+            "ipso.proposals",
+            "must be >= 1 (the planner baseline starts from the radial proposals alone)",
+        )?;
+        check(
+            self.redirect_distances
+                .iter()
+                .all(|&d| d.is_finite() && d > 0.0)
+                && (self.redirected_samples == 0 || !self.redirect_distances.is_empty()),
+            "ipso.redirect_distances",
+            "need finite distances > 0 (at least one when redirected_samples > 0)",
+        )?;
+        check(
+            self.commit_replans == 0 || self.redirected_samples > 0,
+            "ipso.commit_replans",
+            "follows the target of a redirected sample: needs redirected_samples > 0 (or use 0)",
+        )?;
+        let level = |v: f64| (0.0..=1.0).contains(&v);
+        check(
+            level(self.project_level),
+            "ipso.project_level",
+            "must be in [0, 1] (0: off)",
+        )?;
+        check(
+            level(self.project_plan_level),
+            "ipso.project_plan_level",
+            "must be in [0, 1] (0: off)",
+        )?;
+        self.alignment.validate()?;
+        self.cem.validate()
+    }
+}
