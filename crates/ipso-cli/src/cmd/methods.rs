@@ -119,6 +119,10 @@ pub struct MethodArgs {
     /// proposals; 0: off).
     #[arg(long)]
     pub redirected_samples: Option<usize>,
+    /// Override IPSO's `commit_replans` (replans that follow a chosen redirected sample's
+    /// target; 0: off).
+    #[arg(long)]
+    pub commit_replans: Option<usize>,
 }
 
 impl MethodArgs {
@@ -149,6 +153,9 @@ impl MethodArgs {
         }
         if let Some(n) = self.redirected_samples {
             m.ipso.redirected_samples = n;
+        }
+        if let Some(n) = self.commit_replans {
+            m.ipso.commit_replans = n;
         }
         m.validate()?;
         Ok(m)
@@ -188,6 +195,7 @@ mod tests {
             t_hat: Some(0.05),
             project_level: Some(0.4),
             redirected_samples: Some(16),
+            commit_replans: Some(3),
             ..Default::default()
         };
         let m = args.resolve(Task::Maze).unwrap();
@@ -200,7 +208,7 @@ mod tests {
             (m.ipso.project_level, m.ipso.project_plan_level),
             (0.4, 0.0)
         );
-        assert_eq!(m.ipso.redirected_samples, 16);
+        assert_eq!((m.ipso.redirected_samples, m.ipso.commit_replans), (16, 3));
         // Another task keeps its own defaults under the same file.
         let p = MethodArgs {
             methods: args.methods.clone(),

@@ -1,8 +1,9 @@
 //! `ipso table maze`: the maze row of Table 1 — every method on the same seeded trials with the
 //! obstacle on the policy's path, plus the policy without obstacle — as markdown and JSON, the
-//! reference paper's row beside it, and two extra columns: IPSO with the proposals and the plan
-//! pulled towards the policy (the `project_level` options), and IPSO with policy samples asked
-//! for other goals among its proposals (`redirected_samples`). Each column resumes
+//! reference paper's row beside it, and three extra columns: IPSO with the proposals and the
+//! plan pulled towards the policy (the `project_level` options), IPSO with policy samples asked
+//! for other goals among its proposals (`redirected_samples`), and the same with a chosen
+//! redirected target followed for a few replans (`commit_replans`). Each column resumes
 //! independently.
 
 use super::eval_maze::{EvalMazeArgs, evaluate};
@@ -73,6 +74,9 @@ enum Variant {
     /// 32 policy samples asked for goals around the agent among the proposals
     /// (`configs/methods/maze_redirected.toml`; chosen on seed 7).
     Redirected,
+    /// [`Variant::Redirected`], and a chosen redirected target followed for 2 more replans
+    /// (`configs/methods/maze_committed.toml`; chosen on seeds 7 and 8).
+    Committed,
 }
 
 impl Variant {
@@ -86,6 +90,10 @@ impl Variant {
                 s.project_plan_level = s.project_plan_level.or(Some(0.1));
             }
             Variant::Redirected => s.redirected_samples = s.redirected_samples.or(Some(32)),
+            Variant::Committed => {
+                s.redirected_samples = s.redirected_samples.or(Some(32));
+                s.commit_replans = s.commit_replans.or(Some(2));
+            }
         }
         s
     }
@@ -96,6 +104,7 @@ impl Variant {
             Variant::Plain => format!("{method}-{obstacles}"),
             Variant::Projected => format!("{method}-projected-{obstacles}"),
             Variant::Redirected => format!("{method}-redirected-{obstacles}"),
+            Variant::Committed => format!("{method}-committed-{obstacles}"),
         }
     }
 }
@@ -117,7 +126,7 @@ const fn paper_column(
 }
 
 /// The table's columns, left to right.
-const ROWS: [Column; 8] = [
+const ROWS: [Column; 9] = [
     paper_column("Policy", "policy", true, 17),
     paper_column("Planner", "planner", true, 1),
     paper_column("IPSO", "ipso", true, 25),
@@ -137,6 +146,13 @@ const ROWS: [Column; 8] = [
         with_obstacle: true,
         paper: None,
         variant: Variant::Redirected,
+    },
+    Column {
+        name: "IPSO + redirected, committed",
+        method: "ipso",
+        with_obstacle: true,
+        paper: None,
+        variant: Variant::Committed,
     },
 ];
 
@@ -221,7 +237,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
         let t = TimingSummary::of(&lines);
         total += t.total_s;
         eprintln!(
-            "{:>25}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
+            "{:>28}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
             column.name,
             t.total_s,
             t.median_trial_s.unwrap_or(0.0),
@@ -232,7 +248,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
         );
         all.insert(column.name.to_string(), serde_json::to_value(&t)?);
     }
-    eprintln!("{:>25}: {total:7.1} s", "whole table");
+    eprintln!("{:>28}: {total:7.1} s", "whole table");
     all.insert("total_s".to_string(), json!(total));
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&all)?)?;
     Ok(())
