@@ -5,8 +5,8 @@
 
 mod common;
 
-use common::{CASES, cost, ipso_decide, obs, policy};
-use ipso_steer::controller::{Context, Controller, executed_slice};
+use common::{CASES, cost, decide_at, ipso_decide, obs, policy};
+use ipso_steer::controller::executed_slice;
 use ipso_steer::guided::{GuidedConfig, GuidedController};
 use ipso_steer::ipso::IpsoConfig;
 use ipso_steer::phr::{PhrController, argmin_first};
@@ -107,13 +107,7 @@ fn phr_executes_the_sample_of_lowest_predicted_cost() {
             differing += usize::from(g.iter().any(|&v| v != g[0]));
             let mut ctrl = PhrController::new(p.clone(), c, 10);
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let d = ctrl
-                .decide(Context {
-                    obs_history: &o,
-                    plan_state: &state,
-                    rng: &mut rng,
-                })
-                .unwrap();
+            let d = decide_at(&mut ctrl, &o, &state, &mut rng);
             assert_eq!(d.actions, executed_slice(&p, &seqs[k * per..(k + 1) * per]));
             assert!(g.iter().all(|&v| v >= g[k]));
         }
@@ -138,13 +132,7 @@ fn guidance_moves_samples_away_from_the_obstacle() {
             let mut ctrl =
                 GuidedController::new(p.clone(), c.obstacles.clone(), GuidedConfig::default());
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let d = ctrl
-                .decide(Context {
-                    obs_history: &o,
-                    plan_state: &state,
-                    rng: &mut rng,
-                })
-                .unwrap();
+            let d = decide_at(&mut ctrl, &o, &state, &mut rng);
             let e_plain = c.evaluate(&state, &plain, p.horizon(), 1)[0];
             let e_guided = c.evaluate(&state, &d.samples[0], p.horizon(), 1)[0];
             plain_g += e_plain.violations;

@@ -5,8 +5,7 @@
 
 mod common;
 
-use common::{CASES, cost, ipso_decide, obs, policy};
-use ipso_steer::controller::{Context, Controller};
+use common::{CASES, cost, decide_at, ipso_decide, obs, policy};
 use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
 use ipso_steer::maze::MazeObstacleCost;
 use rand::SeedableRng;
@@ -85,14 +84,8 @@ fn warm_start_keeps_the_advanced_plan_only_after_planning() {
         ..IpsoConfig::default()
     };
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut decide = |ctrl: &mut IpsoController<MazeObstacleCost>| {
-        ctrl.decide(Context {
-            obs_history: &o,
-            plan_state: &state,
-            rng: &mut rng,
-        })
-        .unwrap()
-    };
+    let mut decide =
+        |ctrl: &mut IpsoController<MazeObstacleCost>| decide_at(ctrl, &o, &state, &mut rng);
     // Obstacle ahead: the call plans and the next one will start from its plan, advanced.
     let mut ctrl =
         IpsoController::new(p.clone(), cost(&[ahead]), cfg.clone(), Objective::Ipso).unwrap();
@@ -176,13 +169,7 @@ fn a_chosen_redirected_target_is_followed_for_the_committed_replans() {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let o = obs(agent, goal);
             let state = [agent[0] as f64, agent[1] as f64];
-            let d = ctrl
-                .decide(Context {
-                    obs_history: &o,
-                    plan_state: &state,
-                    rng: &mut rng,
-                })
-                .unwrap();
+            let d = decide_at(&mut ctrl, &o, &state, &mut rng);
             if !d.planned {
                 // The policy's sample missed the obstacle: nothing to commit to.
                 assert!(ctrl.committed().is_none());
@@ -206,13 +193,7 @@ fn a_chosen_redirected_target_is_followed_for_the_committed_replans() {
             let prev = trail[trail.len() - 2];
             let o2 = [prev, goal, pos, goal].concat();
             let state2 = [pos[0] as f64, pos[1] as f64];
-            let d2 = ctrl
-                .decide(Context {
-                    obs_history: &o2,
-                    plan_state: &state2,
-                    rng: &mut rng,
-                })
-                .unwrap();
+            let d2 = decide_at(&mut ctrl, &o2, &state2, &mut rng);
             match (d2.planned, ctrl.committed()) {
                 (false, Some((t2, n2))) => {
                     // Followed: the same target, one replan used, the sample obstacle-free.

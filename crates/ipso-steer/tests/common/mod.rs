@@ -52,11 +52,20 @@ pub fn ipso_decide(
     seed: u64,
 ) -> Decision {
     let mut ctrl = IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    decide_at(&mut ctrl, o, &state, &mut ChaCha8Rng::seed_from_u64(seed))
+}
+
+/// One decision of `ctrl` at observation history `o` and planning state `state`.
+pub fn decide_at(
+    ctrl: &mut impl Controller,
+    o: &[f32],
+    state: &[f64; 2],
+    rng: &mut ChaCha8Rng,
+) -> Decision {
     ctrl.decide(Context {
         obs_history: o,
-        plan_state: &state,
-        rng: &mut rng,
+        plan_state: state,
+        rng,
     })
     .unwrap()
 }
