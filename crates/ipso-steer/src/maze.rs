@@ -143,9 +143,6 @@ impl crate::cost::TaskCost for MazeObstacleCost {
         )
     }
 
-    /// The observation is (row, col, goal row, goal col) per step: every step's goal is replaced
-    /// by a point at one of `distances` (cycled) from the agent, directions spread over the
-    /// circle from a random offset, clamped to the maze's bounding box.
     fn redirects(&self) -> bool {
         true
     }
@@ -162,14 +159,12 @@ impl crate::cost::TaskCost for MazeObstacleCost {
         }
         let goal = &redirected[redirected.len() - 2..];
         let dist = (plan_state[0] - goal[0] as f64).hypot(plan_state[1] - goal[1] as f64);
-        (dist >= 0.5).then(|| {
-            obs_history
-                .chunks_exact(4)
-                .flat_map(|step| [step[0], step[1], goal[0], goal[1]])
-                .collect()
-        })
+        (dist >= 0.5).then(|| with_goal(obs_history, [goal[0], goal[1]]))
     }
 
+    /// The observation is (row, col, goal row, goal col) per step: every step's goal is replaced
+    /// by a point at one of `distances` (cycled) from the agent, directions spread over the
+    /// circle from a random offset, clamped to the maze's bounding box.
     fn redirected_observations(
         &self,
         obs_history: &[f32],
@@ -190,12 +185,19 @@ impl crate::cost::TaskCost for MazeObstacleCost {
                 (plan_state[0] + d * angle.sin()).clamp(0.0, self.extent[0] - 1.0),
                 (plan_state[1] + d * angle.cos()).clamp(0.0, self.extent[1] - 1.0),
             ];
-            for step in obs_history.chunks_exact(4) {
-                out.extend([step[0], step[1], goal[0] as f32, goal[1] as f32]);
-            }
+            out.extend(with_goal(obs_history, [goal[0] as f32, goal[1] as f32]));
         }
         out
     }
+}
+
+/// A maze observation history (row, col, goal row, goal col per step) with every step's goal
+/// replaced by `goal`.
+fn with_goal(obs_history: &[f32], goal: [f32; 2]) -> Vec<f32> {
+    obs_history
+        .chunks_exact(4)
+        .flat_map(|step| [step[0], step[1], goal[0], goal[1]])
+        .collect()
 }
 
 #[cfg(test)]

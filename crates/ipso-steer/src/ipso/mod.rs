@@ -207,16 +207,12 @@ impl<C: TaskCost> IpsoController<C> {
         let (mean, std) = fit_gaussian(&elites, cfg.cem.min_std);
         let result = cem_optimize(&cfg.cem, a, mean, std, &elites, &mut score, ctx.rng);
         let mut best = result.best;
-        let width = ctx.obs_history.len();
-        let chosen = (result.best_is_seed && !redirected.1.is_empty())
-            .then(|| {
-                let (start, obs) = &redirected;
-                let n = obs.len() / width;
-                (0..n)
-                    .find(|&j| seeds[start + j] == best)
-                    .map(|j| obs[j * width..(j + 1) * width].to_vec())
-            })
-            .flatten();
+        let (start, obs) = &redirected;
+        let chosen = obs
+            .chunks_exact(ctx.obs_history.len())
+            .zip(&seeds[*start..])
+            .find(|(_, seed)| result.best_is_seed && **seed == best)
+            .map(|(o, _)| o.to_vec());
         if cfg.project_plan_level > 0.0 && objective == Objective::Ipso {
             let pulled = p.denoise_from_level(&best, &cond, cfg.project_plan_level, ctx.rng);
             let mut both = best.clone();
@@ -251,10 +247,10 @@ impl<C: TaskCost> Controller for IpsoController<C> {
                 planned: true,
             });
         }
-        let n = self.cfg.policy_samples.max(1);
         if let Some(d) = self.follow_committed(&mut ctx)? {
             return Ok(d);
         }
+        let n = self.cfg.policy_samples.max(1);
         let seqs = p.sample(ctx.obs_history, n, ctx.rng)?;
         let first = &seqs[..p.horizon() * p.action_dim()];
         let g = self.cost.evaluate(ctx.plan_state, first, p.horizon(), from)[0].violations;
