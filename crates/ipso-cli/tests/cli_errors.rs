@@ -174,4 +174,7 @@ fn pusht_settings_the_policy_or_task_cannot_serve() {
     let (code, err) = run(&["--ddim-steps", "0"]);
     assert_eq!(code, 1);
     assert!(err.contains("ddim_steps"), "{err}");
+    let (code, err) = run(&["--sampler", "euler"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--sampler `euler`"), "{err}");
 }

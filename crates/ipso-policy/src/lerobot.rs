@@ -8,7 +8,7 @@
 use crate::config::UnetConfig;
 use crate::error::{PolicyError, Result, io_err};
 use crate::policy::{DiffusionPolicy, PolicyMeta};
-use crate::schedule::ScheduleConfig;
+use crate::schedule::{Sampler, ScheduleConfig};
 use crate::tensors::{read_tensor_file, write_tensor_file};
 use crate::unet::{ConditionalUnet1d, NamedTensor, named_tensors, unet_from_tensors};
 use burn::tensor::Device;
@@ -136,6 +136,7 @@ pub fn read_lerobot_config(path: &Path) -> Result<LeRobotSpec> {
             .get("num_inference_steps")
             .and_then(Value::as_u64)
             .map_or(10, |v| v as usize),
+        sampler: Sampler::Ddim,
     };
     Ok(LeRobotSpec {
         unet,

@@ -5,7 +5,7 @@ use crate::config::UnetConfig;
 use crate::error::{PolicyError, Result, check_finite, io_err};
 use crate::fast::FastUnet;
 use crate::features::ObsFeatures;
-use crate::schedule::{NoiseSchedule, ScheduleConfig, randn};
+use crate::schedule::{NoiseSchedule, Sampler, ScheduleConfig, randn};
 use crate::tensors::{read_tensor_file, write_tensor_file};
 use crate::unet::{ConditionalUnet1d, named_tensors, unet_from_tensors};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -155,6 +155,13 @@ impl DiffusionPolicy {
         Ok(self)
     }
 
+    /// The same policy drawing its samples with `sampler` (an inference setting, like
+    /// [`Self::with_ddim_steps`]).
+    pub fn with_sampler(mut self, sampler: Sampler) -> Self {
+        self.meta.schedule.sampler = sampler;
+        self
+    }
+
     /// Load a policy directory (`policy.json` + `model.safetensors`).
     pub fn load(dir: &Path) -> Result<Self> {
         let meta_path = dir.join(META_FILE);
@@ -261,8 +268,9 @@ impl DiffusionPolicy {
             .expect("f32 output")
     }
 
-    /// Draw `n` normalised action sequences for each of the B normalised conditions with DDIM
-    /// (`ddim_steps` of the schedule config) → (B · n, H, A), row b·n + j for condition b.
+    /// Draw `n` normalised action sequences for each of the B normalised conditions with the
+    /// schedule config's sampler (DDIM over `ddim_steps`, or DDPM over every training step)
+    /// → (B · n, H, A), row b·n + j for condition b.
     pub fn sample_normalized(&self, cond: &[f32], n: usize, rng: &mut impl Rng) -> Vec<f32> {
         let b = cond.len() / self.cond_dim();
         let rows = b * n;
@@ -274,6 +282,18 @@ impl DiffusionPolicy {
             }
         }
         let mut x = randn(rng, rows * per);
+        if self.meta.schedule.sampler == Sampler::Ddpm {
+            for t in (0..self.schedule.num_train_steps()).rev() {
+                let eps = self.predict_noise(&x, &vec![t as f32; rows], &conds);
+                let noise = if t > 0 {
+                    randn(rng, x.len())
+                } else {
+                    Vec::new()
+                };
+                x = self.schedule.ddpm_step(&x, &eps, t, &noise).0;
+            }
+            return x;
+        }
         let ts = self.schedule.ddim_timesteps(self.meta.schedule.ddim_steps);
         for (i, &t) in ts.iter().enumerate() {
             let eps = self.predict_noise(&x, &vec![t as f32; rows], &conds);

@@ -19,6 +19,36 @@ pub struct ScheduleConfig {
     pub clip_range: f32,
     /// Number of DDIM steps used when sampling (10 in the reference).
     pub ddim_steps: usize,
+    /// How a policy draws its samples: deterministic DDIM over `ddim_steps` (the default,
+    /// left out of `policy.json`) or stochastic DDPM over all T steps.
+    #[serde(default, skip_serializing_if = "Sampler::is_ddim")]
+    pub sampler: Sampler,
+}
+
+/// The reverse process a policy samples with.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sampler {
+    /// Deterministic DDIM (η = 0) over `ddim_steps` evenly spaced training steps.
+    #[default]
+    Ddim,
+    /// Stochastic DDPM over every training step T − 1, …, 0 (fixed-small variance).
+    Ddpm,
+}
+
+impl Sampler {
+    /// True for DDIM (the default, left out of records).
+    pub fn is_ddim(&self) -> bool {
+        *self == Sampler::Ddim
+    }
+
+    /// The name used in configs and on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Sampler::Ddim => "ddim",
+            Sampler::Ddpm => "ddpm",
+        }
+    }
 }
 
 impl Default for ScheduleConfig {
@@ -28,6 +58,7 @@ impl Default for ScheduleConfig {
             clip_sample: true,
             clip_range: 1.0,
             ddim_steps: 10,
+            sampler: Sampler::Ddim,
         }
     }
 }

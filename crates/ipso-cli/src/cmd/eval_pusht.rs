@@ -19,6 +19,7 @@ use ipso_eval::pusht::{
 };
 use ipso_eval::results::append_jsonl;
 use ipso_policy::DiffusionPolicy;
+use ipso_policy::schedule::Sampler;
 use ipso_steer::controller::{Controller, PolicyController};
 use ipso_steer::guided::{GuidedController, TargetGuidance};
 use ipso_steer::ipso::{IpsoController, Objective};
@@ -76,6 +77,10 @@ pub struct EvalPushTArgs {
     /// policy.json; the shipped PushT policy: 50).
     #[arg(long)]
     pub ddim_steps: Option<usize>,
+    /// Sample the policy with `ddpm` (stochastic, every training step) or `ddim` instead of
+    /// its own sampler (in policy.json; the shipped PushT policy: ddim).
+    #[arg(long)]
+    pub sampler: Option<String>,
     /// Method settings (PushT defaults: pixel margins and speeds).
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -209,6 +214,14 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     if let Some(steps) = a.ddim_steps {
         policy = Arc::new((*policy).clone().with_ddim_steps(steps)?);
     }
+    if let Some(name) = &a.sampler {
+        let chosen = match name.as_str() {
+            "ddim" => Sampler::Ddim,
+            "ddpm" => Sampler::Ddpm,
+            other => bail!("--sampler `{other}` is not known (use `ddim` or `ddpm`)"),
+        };
+        policy = Arc::new((*policy).clone().with_sampler(chosen));
+    }
     let settings = a.settings.resolve(Task::PushT)?;
     let (model, model_file) = PlanningModel::load(&a.model)?;
     pusht_controller(&a.method, &policy, &model, &[], &settings)?;
@@ -219,9 +232,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         ))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    check_same_settings(
-        &out,
-        &json!({
+    let mut identity = json!({
             "task": "pusht",
             "method": a.method,
             "obstacles": a.obstacles,
@@ -234,8 +245,13 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
             "reference_unet": a.reference_unet,
             "policy_ddim_steps": policy.meta.schedule.ddim_steps,
             "settings": settings,
-        }),
-    )?;
+    });
+    // Written only when not the default, so runs made before the option still resume.
+    let policy_sampler = policy.meta.schedule.sampler;
+    if !policy_sampler.is_ddim() {
+        identity["policy_sampler"] = json!(policy_sampler.name());
+    }
+    check_same_settings(&out, &identity)?;
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
     let Resumed {

@@ -81,6 +81,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             out: Some(dir.clone()),
             reference_unet: false,
             ddim_steps: None,
+            sampler: None,
             settings: a.settings.clone(),
         })?;
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);

@@ -1,0 +1,136 @@
+//! What does IPSO's planner execute on PushT? Runs IPSO (simulator oracle as its model, so model
+//! error is out of the picture) on a few trials with sampled obstacles and, at every planned
+//! call, compares CEM's chosen sequence with the policy's own sample it replaced: C_π (16 noise
+//! draws), how far the executed targets move, and C_π of a standing-still sequence (every target
+//! at the agent) for scale.
+//!
+//! `cargo run --release -p ipso-eval --example pusht_plans -- [TRIALS] [SEED] [POLICY_DIR]`
+
+use ipso_dynamics::pusht::oracle::OracleDynamics;
+use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
+use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial};
+use ipso_policy::DiffusionPolicy;
+use ipso_policy::error::PolicyError;
+use ipso_steer::alignment::{AlignmentConfig, alignment_cost};
+use ipso_steer::controller::{Context, Controller, Decision};
+use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
+use ipso_steer::pusht::PushTObstacleCost;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::sync::Arc;
+
+/// IPSO with a probe on its planned calls.
+struct Probe {
+    inner: IpsoController<PushTObstacleCost<OracleDynamics>>,
+    policy: Arc<DiffusionPolicy>,
+    rows: Vec<[f64; 5]>,
+}
+
+/// Mean C_π of raw sequences under one raw observation history, 16 draws.
+fn cpi(p: &DiffusionPolicy, obs: &[f32], seqs: &[Vec<f32>]) -> Vec<f64> {
+    let cond = p.normalize_obs(obs).expect("history sized by the runner");
+    let mut flat: Vec<f32> = seqs.iter().flatten().copied().collect();
+    p.normalize_actions(&mut flat);
+    let cfg = AlignmentConfig {
+        draws: 16,
+        ..AlignmentConfig::default()
+    };
+    alignment_cost(p, &cond, &flat, &cfg, &mut ChaCha8Rng::seed_from_u64(7))
+}
+
+/// Distance from `agent` to the last executed target of `seq`.
+fn reach(p: &DiffusionPolicy, seq: &[f32], agent: [f32; 2]) -> f64 {
+    let i = (p.meta.obs_steps - 1 + p.meta.action_steps - 1) * 2;
+    ((seq[i] - agent[0]) as f64).hypot((seq[i + 1] - agent[1]) as f64)
+}
+
+impl Controller for Probe {
+    fn name(&self) -> &str {
+        "ipso-probe"
+    }
+
+    fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
+        let obs = ctx.obs_history.to_vec();
+        let d = self.inner.decide(ctx)?;
+        if d.planned {
+            let p = &self.policy;
+            let n = obs.len();
+            let agent = [obs[n - 2], obs[n - 1]];
+            let still: Vec<f32> = (0..p.horizon()).flat_map(|_| agent).collect();
+            let c = cpi(
+                p,
+                &obs,
+                &[d.samples[0].clone(), d.samples[1].clone(), still],
+            );
+            let row = [
+                c[0],
+                c[1],
+                c[2],
+                reach(p, &d.samples[0], agent),
+                reach(p, &d.samples[1], agent),
+            ];
+            println!(
+                "  planned: C_pi policy {:.3} chosen {:.3} still {:.3}; reach policy {:.1} px chosen {:.1} px",
+                row[0], row[1], row[2], row[3], row[4]
+            );
+            self.rows.push(row);
+        }
+        Ok(d)
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let trials: usize = args.get(1).map_or(Ok(6), |s| s.parse())?;
+    let seed: u64 = args.get(2).map_or(Ok(5), |s| s.parse())?;
+    let dir = args.get(3).map_or("models/pusht", String::as_str);
+    let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir))?);
+    let params = PushTParams::default();
+    let cfg = IpsoConfig {
+        w_margin: 0.1,
+        speeds: vec![8.0, 15.0],
+        noise_std: 3.0,
+        ..IpsoConfig::default()
+    };
+    let sampler = ObstacleSampler::default();
+    let mut all = Vec::new();
+    for trial in make_pusht_trials(trials, seed, EnvSeeds::Random, Some(&sampler))? {
+        let cost = PushTObstacleCost {
+            dynamics: OracleDynamics::default(),
+            obstacles: trial.obstacle.into_iter().collect(),
+            agent_radius: params.agent_radius,
+            margin: 10.0,
+        };
+        let inner = IpsoController::new(policy.clone(), cost, cfg.clone(), Objective::Ipso)?;
+        let mut probe = Probe {
+            inner,
+            policy: policy.clone(),
+            rows: Vec::new(),
+        };
+        let mut env = PushT::new(params.clone());
+        let opts = PushTRunOptions {
+            obs_steps: policy.meta.obs_steps,
+            seed,
+            keep_scenes: false,
+        };
+        println!("trial {}", trial.index);
+        let (rec, _) = run_pusht_trial(&mut env, &trial, &mut probe, &opts)?;
+        println!(
+            "trial {}: success {} reason {:?} steps {} planned {} max coverage {:.3}",
+            rec.trial, rec.success, rec.reason, rec.steps, rec.planner_calls, rec.max_coverage
+        );
+        all.extend(probe.rows);
+    }
+    let n = all.len().max(1) as f64;
+    let mean = |k: usize| all.iter().map(|r| r[k]).sum::<f64>() / n;
+    println!(
+        "{} planned calls: mean C_pi policy {:.3} chosen {:.3} still {:.3}; mean reach policy {:.1} px chosen {:.1} px",
+        all.len(),
+        mean(0),
+        mean(1),
+        mean(2),
+        mean(3),
+        mean(4)
+    );
+    Ok(())
+}
