@@ -2,7 +2,9 @@
 //! error is out of the picture) on a few trials with sampled obstacles and, at every planned
 //! call, compares CEM's chosen sequence with the policy's own sample it replaced: C_π (16 noise
 //! draws), how far the executed targets move, and C_π of a standing-still sequence (every target
-//! at the agent) for scale.
+//! at the agent) for scale. It also asks, at each planned call, how well C_π at several noise
+//! levels t̂ (one draw, common noise, as CEM scores) ranks fresh policy samples below IPSO's
+//! radial proposals (AUC: the chance that a policy sample scores below a radial proposal).
 //!
 //! `cargo run --release -p ipso-eval --example pusht_plans -- [TRIALS] [SEED] [POLICY_DIR]`
 
@@ -13,6 +15,7 @@ use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use ipso_steer::alignment::{AlignmentConfig, alignment_cost};
 use ipso_steer::controller::{Context, Controller, Decision};
+use ipso_steer::cost::{ProposalSpec, TaskCost};
 use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
 use ipso_steer::pusht::PushTObstacleCost;
 use rand::SeedableRng;
@@ -22,20 +25,55 @@ use std::sync::Arc;
 /// IPSO with a probe on its planned calls.
 struct Probe {
     inner: IpsoController<PushTObstacleCost<OracleDynamics>>,
+    cost: PushTObstacleCost<OracleDynamics>,
+    cfg: IpsoConfig,
     policy: Arc<DiffusionPolicy>,
     rows: Vec<[f64; 5]>,
+    aucs: Vec<[f64; LEVELS.len()]>,
 }
 
-/// Mean C_π of raw sequences under one raw observation history, 16 draws.
-fn cpi(p: &DiffusionPolicy, obs: &[f32], seqs: &[Vec<f32>]) -> Vec<f64> {
+/// The noise levels whose ranking is measured.
+const LEVELS: [f64; 4] = [0.01, 0.05, 0.1, 0.2];
+
+/// Mean C_π at `level` of raw sequences under one raw observation history, `draws` draws.
+fn cpi_at(
+    p: &DiffusionPolicy,
+    obs: &[f32],
+    seqs: &[Vec<f32>],
+    level: f64,
+    draws: usize,
+) -> Vec<f64> {
     let cond = p.normalize_obs(obs).expect("history sized by the runner");
     let mut flat: Vec<f32> = seqs.iter().flatten().copied().collect();
     p.normalize_actions(&mut flat);
     let cfg = AlignmentConfig {
-        draws: 16,
+        noise_level: level,
+        draws,
         ..AlignmentConfig::default()
     };
     alignment_cost(p, &cond, &flat, &cfg, &mut ChaCha8Rng::seed_from_u64(7))
+}
+
+/// Mean C_π at t̂ = 0.01, 16 draws.
+fn cpi(p: &DiffusionPolicy, obs: &[f32], seqs: &[Vec<f32>]) -> Vec<f64> {
+    cpi_at(p, obs, seqs, 0.01, 16)
+}
+
+/// The chance that a score of `low` is below one of `high` (ties count half).
+fn auc(low: &[f64], high: &[f64]) -> f64 {
+    let mut wins = 0.0;
+    for &a in low {
+        for &b in high {
+            wins += if a < b {
+                1.0
+            } else if a == b {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    wins / (low.len() * high.len()).max(1) as f64
 }
 
 /// Distance from `agent` to the last executed target of `seq`.
@@ -51,6 +89,7 @@ impl Controller for Probe {
 
     fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
         let obs = ctx.obs_history.to_vec();
+        let state = ctx.plan_state.to_vec();
         let d = self.inner.decide(ctx)?;
         if d.planned {
             let p = &self.policy;
@@ -74,6 +113,31 @@ impl Controller for Probe {
                 row[0], row[1], row[2], row[3], row[4]
             );
             self.rows.push(row);
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let own: Vec<Vec<f32>> = p
+                .sample(&obs, 8, &mut rng)?
+                .chunks_exact(p.horizon() * 2)
+                .map(<[f32]>::to_vec)
+                .collect();
+            let spec = ProposalSpec {
+                count: self.cfg.proposals,
+                speeds: &self.cfg.speeds,
+                noise_rounds: self.cfg.noise_rounds,
+                noise_std: self.cfg.noise_std,
+                from: p.meta.obs_steps - 1,
+            };
+            let radial = self
+                .cost
+                .radial_proposals(&state, &spec, p.horizon(), &mut rng);
+            let mut both = own.clone();
+            both.extend(radial);
+            let mut a = [0.0; LEVELS.len()];
+            for (k, &level) in LEVELS.iter().enumerate() {
+                let c = cpi_at(p, &obs, &both, level, 1);
+                a[k] = auc(&c[..own.len()], &c[own.len()..]);
+            }
+            println!("  AUC policy < radial at t̂ {LEVELS:?}: {a:.2?}");
+            self.aucs.push(a);
         }
         Ok(d)
     }
@@ -93,7 +157,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..IpsoConfig::default()
     };
     let sampler = ObstacleSampler::default();
-    let mut all = Vec::new();
+    let (mut all, mut aucs) = (Vec::new(), Vec::new());
     for trial in make_pusht_trials(trials, seed, EnvSeeds::Random, Some(&sampler))? {
         let cost = PushTObstacleCost {
             dynamics: OracleDynamics::default(),
@@ -101,11 +165,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             agent_radius: params.agent_radius,
             margin: 10.0,
         };
-        let inner = IpsoController::new(policy.clone(), cost, cfg.clone(), Objective::Ipso)?;
+        let inner =
+            IpsoController::new(policy.clone(), cost.clone(), cfg.clone(), Objective::Ipso)?;
         let mut probe = Probe {
             inner,
+            cost,
+            cfg: cfg.clone(),
             policy: policy.clone(),
             rows: Vec::new(),
+            aucs: Vec::new(),
         };
         let mut env = PushT::new(params.clone());
         let opts = PushTRunOptions {
@@ -120,6 +188,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             rec.trial, rec.success, rec.reason, rec.steps, rec.planner_calls, rec.max_coverage
         );
         all.extend(probe.rows);
+        aucs.extend(probe.aucs);
     }
     let n = all.len().max(1) as f64;
     let mean = |k: usize| all.iter().map(|r| r[k]).sum::<f64>() / n;
@@ -132,5 +201,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         mean(3),
         mean(4)
     );
+    let m = aucs.len().max(1) as f64;
+    for (k, level) in LEVELS.iter().enumerate() {
+        let mean = aucs.iter().map(|r| r[k]).sum::<f64>() / m;
+        println!("t̂ {level}: mean AUC (policy samples below radial proposals) {mean:.3}");
+    }
     Ok(())
 }
