@@ -20,7 +20,8 @@ pub struct ScheduleConfig {
     /// Number of DDIM steps used when sampling (10 in the reference).
     pub ddim_steps: usize,
     /// How a policy draws its samples: deterministic DDIM over `ddim_steps` (the default,
-    /// left out of `policy.json`) or stochastic DDPM over all T steps.
+    /// left out of `policy.json`) or stochastic DDPM over all T steps. Guidance and the
+    /// SDEdit-style pulls towards the policy keep to the DDIM steps either way.
     #[serde(default, skip_serializing_if = "Sampler::is_ddim")]
     pub sampler: Sampler,
 }

@@ -233,18 +233,18 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut identity = json!({
-            "task": "pusht",
-            "method": a.method,
-            "obstacles": a.obstacles,
-            "env_seeds": a.env_seeds,
-            "seed": a.seed,
-            "policy": a.policy.display().to_string(),
-            "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
-            "model": a.model,
-            "model_weights_fnv1a": model_file.as_deref().map(file_fingerprint).transpose()?,
-            "reference_unet": a.reference_unet,
-            "policy_ddim_steps": policy.meta.schedule.ddim_steps,
-            "settings": settings,
+        "task": "pusht",
+        "method": a.method,
+        "obstacles": a.obstacles,
+        "env_seeds": a.env_seeds,
+        "seed": a.seed,
+        "policy": a.policy.display().to_string(),
+        "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
+        "model": a.model,
+        "model_weights_fnv1a": model_file.as_deref().map(file_fingerprint).transpose()?,
+        "reference_unet": a.reference_unet,
+        "policy_ddim_steps": policy.meta.schedule.ddim_steps,
+        "settings": settings,
     });
     // Written only when not the default, so runs made before the option still resume.
     let policy_sampler = policy.meta.schedule.sampler;
