@@ -150,12 +150,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = args.get(3).map_or("models/pusht", String::as_str);
     let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir))?);
     let params = PushTParams::default();
-    let cfg = IpsoConfig {
-        w_margin: 0.1,
-        speeds: vec![8.0, 15.0],
-        noise_std: 3.0,
-        ..IpsoConfig::default()
-    };
+    let cfg = IpsoConfig::pusht();
     let sampler = ObstacleSampler::default();
     let (mut all, mut aucs) = (Vec::new(), Vec::new());
     for trial in make_pusht_trials(trials, seed, EnvSeeds::Random, Some(&sampler))? {

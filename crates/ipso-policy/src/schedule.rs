@@ -43,12 +43,20 @@ impl Sampler {
         *self == Sampler::Ddim
     }
 
+    /// Every sampler.
+    pub const ALL: [Sampler; 2] = [Sampler::Ddim, Sampler::Ddpm];
+
     /// The name used in configs and on the command line.
     pub fn name(&self) -> &'static str {
         match self {
             Sampler::Ddim => "ddim",
             Sampler::Ddpm => "ddpm",
         }
+    }
+
+    /// The sampler called `name` (see [`Sampler::name`]), if any.
+    pub fn from_name(name: &str) -> Option<Sampler> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
     }
 }
 

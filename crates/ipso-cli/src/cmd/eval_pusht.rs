@@ -210,16 +210,27 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     if a.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
+    let sampler_choice = a
+        .sampler
+        .as_deref()
+        .map(|name| {
+            Sampler::from_name(name).with_context(|| {
+                let known: Vec<String> = Sampler::ALL
+                    .iter()
+                    .map(|s| format!("`{}`", s.name()))
+                    .collect();
+                format!(
+                    "--sampler `{name}` is not known (use {})",
+                    known.join(" or ")
+                )
+            })
+        })
+        .transpose()?;
     let mut policy = load_eval_policy(&a.policy, a.reference_unet, 20, "keypoint PushT")?;
     if let Some(steps) = a.ddim_steps {
         policy = Arc::new((*policy).clone().with_ddim_steps(steps)?);
     }
-    if let Some(name) = &a.sampler {
-        let chosen = match name.as_str() {
-            "ddim" => Sampler::Ddim,
-            "ddpm" => Sampler::Ddpm,
-            other => bail!("--sampler `{other}` is not known (use `ddim` or `ddpm`)"),
-        };
+    if let Some(chosen) = sampler_choice {
         policy = Arc::new((*policy).clone().with_sampler(chosen));
     }
     let settings = a.settings.resolve(Task::PushT)?;

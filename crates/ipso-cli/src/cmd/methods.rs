@@ -56,12 +56,7 @@ impl MethodSettings {
         Self {
             margin: 10.0,
             phr_samples: 10,
-            ipso: IpsoConfig {
-                w_margin: 0.1,
-                speeds: vec![8.0, 15.0],
-                noise_std: 3.0,
-                ..IpsoConfig::default()
-            },
+            ipso: IpsoConfig::pusht(),
             guided: GuidedConfig {
                 margin: 10.0,
                 step_size: 1.0,

@@ -97,6 +97,17 @@ impl Default for IpsoConfig {
 }
 
 impl IpsoConfig {
+    /// PushT's defaults: pixel proposal speeds and noise typical of the demonstrations, and a
+    /// small weight on the pixel margin penalty.
+    pub fn pusht() -> Self {
+        Self {
+            w_margin: 0.1,
+            speeds: vec![8.0, 15.0],
+            noise_std: 3.0,
+            ..Self::default()
+        }
+    }
+
     /// Check the settings; the message names the bad one.
     pub fn validate(&self) -> Result<(), String> {
         use crate::check;

@@ -110,11 +110,7 @@ impl<C: TaskCost> IpsoController<C> {
         };
         let p = self.policy.clone();
         let seq = p.sample(&obs, 1, ctx.rng)?;
-        let g = self
-            .cost
-            .evaluate(ctx.plan_state, &seq, p.horizon(), p.meta.obs_steps - 1)[0]
-            .violations;
-        if g > self.cfg.threshold {
+        if self.sample_violations(ctx.plan_state, &seq) > self.cfg.threshold {
             return Ok(None);
         }
         self.committed = Some((target, left - 1));
@@ -124,6 +120,15 @@ impl<C: TaskCost> IpsoController<C> {
             samples: vec![seq],
             planned: false,
         }))
+    }
+
+    /// Σ G of one raw policy sample (H, A), predicted from `plan_state`: what the switch and
+    /// a committed follow compare with the threshold.
+    fn sample_violations(&self, plan_state: &[f64], seq: &[f32]) -> f64 {
+        let p = &self.policy;
+        self.cost
+            .evaluate(plan_state, seq, p.horizon(), p.meta.obs_steps - 1)[0]
+            .violations
     }
 
     /// CEM's plan (raw), and the redirected observation history whose sample it is, if any.
@@ -238,7 +243,6 @@ impl<C: TaskCost> Controller for IpsoController<C> {
 
     fn decide(&mut self, mut ctx: Context<'_>) -> Result<Decision, PolicyError> {
         let p = self.policy.clone();
-        let from = p.meta.obs_steps - 1;
         if self.objective == Objective::PlannerOnly {
             let (best, _) = self.plan(&mut ctx, &[])?;
             return Ok(Decision {
@@ -253,8 +257,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let n = self.cfg.policy_samples.max(1);
         let seqs = p.sample(ctx.obs_history, n, ctx.rng)?;
         let first = &seqs[..p.horizon() * p.action_dim()];
-        let g = self.cost.evaluate(ctx.plan_state, first, p.horizon(), from)[0].violations;
-        if g <= self.cfg.threshold {
+        if self.sample_violations(ctx.plan_state, first) <= self.cfg.threshold {
             self.last_plan = None;
             return Ok(Decision {
                 actions: executed_slice(&p, first).to_vec(),
