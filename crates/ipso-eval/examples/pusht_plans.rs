@@ -6,7 +6,9 @@
 //! levels t̂ (one draw, common noise, as CEM scores) ranks fresh policy samples below IPSO's
 //! radial proposals (AUC: the chance that a policy sample scores below a radial proposal).
 //!
-//! `cargo run --release -p ipso-eval --example pusht_plans -- [TRIALS] [SEED] [POLICY_DIR]`
+//! `cargo run --release -p ipso-eval --example pusht_plans -- [TRIALS] [SEED] [POLICY_DIR]
+//! [KEY=VALUE ...]`, where the keys override IPSO's PushT settings: `w_align`, `w_margin`,
+//! `margin` (px), `t_hat`, `draws` (C_π's noise draws K), `min_std`, `smooth` and `local_std` (CEM), `iterations`, `population`.
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
@@ -150,7 +152,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = args.get(3).map_or("models/pusht", String::as_str);
     let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir))?);
     let params = PushTParams::default();
-    let cfg = IpsoConfig::pusht();
+    let mut cfg = IpsoConfig::pusht();
+    let mut margin = 10.0;
+    for kv in args.iter().skip(4) {
+        let (key, value) = kv
+            .split_once('=')
+            .ok_or_else(|| format!("expected KEY=VALUE, got {kv:?}"))?;
+        let v: f64 = value.parse()?;
+        match key {
+            "w_align" => cfg.w_align = v,
+            "w_margin" => cfg.w_margin = v,
+            "margin" => margin = v,
+            "t_hat" => cfg.alignment.noise_level = v,
+            "draws" => cfg.alignment.draws = v as usize,
+            "min_std" => cfg.cem.min_std = v,
+            "smooth" => cfg.cem.smooth = v as usize,
+            "local_std" => cfg.cem.local_std = v,
+            "iterations" => cfg.cem.iterations = v as usize,
+            "population" => cfg.cem.population = v as usize,
+            _ => return Err(format!("unknown key {key:?}").into()),
+        }
+    }
+    println!("settings: margin {margin} px, {cfg:?}");
     let sampler = ObstacleSampler::default();
     let (mut all, mut aucs) = (Vec::new(), Vec::new());
     for trial in make_pusht_trials(trials, seed, EnvSeeds::Random, Some(&sampler))? {
@@ -158,7 +181,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             dynamics: OracleDynamics::default(),
             obstacles: trial.obstacle.into_iter().collect(),
             agent_radius: params.agent_radius,
-            margin: 10.0,
+            margin,
         };
         let inner =
             IpsoController::new(policy.clone(), cost.clone(), cfg.clone(), Objective::Ipso)?;

@@ -36,3 +36,9 @@ pub(crate) fn is_zero(n: &usize) -> bool {
 pub(crate) fn is_false(b: &bool) -> bool {
     !*b
 }
+
+/// True for a real-valued option that is off (0.0), left out of serialized settings like
+/// [`is_zero`].
+pub(crate) fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
+}

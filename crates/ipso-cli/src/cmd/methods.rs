@@ -182,7 +182,7 @@ mod tests {
         let good = dir.join("good.toml");
         std::fs::write(
             &good,
-            "phr_samples = 4\n[ipso]\nw_align = 20.0\n[ipso.cem]\niterations = 3\n",
+            "phr_samples = 4\n[ipso]\nw_align = 20.0\n[ipso.cem]\niterations = 3\nlocal_std = 0.02\n",
         )
         .unwrap();
         let args = MethodArgs {
@@ -196,7 +196,7 @@ mod tests {
         let m = args.resolve(Task::Maze).unwrap();
         assert_eq!(m.phr_samples, 4);
         assert_eq!(m.ipso.w_align, 20.0);
-        assert_eq!(m.ipso.cem.iterations, 3);
+        assert_eq!((m.ipso.cem.iterations, m.ipso.cem.local_std), (3, 0.02));
         assert_eq!(m.ipso.cem.population, 256, "unset keys keep their defaults");
         assert_eq!(m.ipso.alignment.noise_level, 0.05);
         assert_eq!(
@@ -216,6 +216,7 @@ mod tests {
         for (text, needle) in [
             ("[ipso]\nw_algin = 1.0\n", "w_algin"),
             ("[ipso.cem]\nelites = 0\n", "cem.elites"),
+            ("[ipso.cem]\nlocal_std = -0.1\n", "cem.local_std"),
             ("[ipso.alignment]\nnoise_level = 2.0\n", "noise_level"),
             ("[ipso]\nproject_level = 1.5\n", "ipso.project_level"),
             (
