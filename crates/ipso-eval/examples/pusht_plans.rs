@@ -8,7 +8,8 @@
 //!
 //! `cargo run --release -p ipso-eval --example pusht_plans -- [TRIALS] [SEED] [POLICY_DIR]
 //! [KEY=VALUE ...]`, where the keys override IPSO's PushT settings: `w_align`, `w_margin`,
-//! `margin` (px), `t_hat`, `draws` (C_π's noise draws K), `min_std`, `smooth` and `local_std` (CEM), `iterations`, `population`.
+//! `margin` (px), `t_hat`, `draws` (C_π's noise draws K), `min_std`, `smooth` and `local_std`
+//! (CEM), `iterations`, `population`.
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};

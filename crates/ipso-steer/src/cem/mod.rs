@@ -139,7 +139,8 @@ pub fn cem_optimize(
     let (mut best_iteration, mut best_is_seed) = (0, false);
     let mut history = Vec::with_capacity(cfg.iterations);
     let clamp = |v: f64| v.clamp(cfg.lower, cfg.upper) as f32;
-    // Elite-centred mode: the elites carried into the next population, and which are seeds.
+    // The last iteration's elites (and which are seeds): the Gaussian is fitted to them, and
+    // the elite-centred mode carries them into the next population.
     let mut parents: Vec<(Vec<f32>, bool)> = Vec::new();
     for it in 0..cfg.iterations.max(1) {
         let mut pop: Vec<f32> = Vec::with_capacity(cfg.population * d);
@@ -150,7 +151,7 @@ pub fn cem_optimize(
                 is_seed.push(true);
             }
         }
-        let local = it > 0 && cfg.local_std > 0.0 && !parents.is_empty();
+        let local = it > 0 && cfg.local_std > 0.0;
         if local {
             for (p, seed) in &parents {
                 pop.extend_from_slice(p);
@@ -181,13 +182,12 @@ pub fn cem_optimize(
             best_is_seed = is_seed[order[0]];
         }
         history.push(best.0);
-        let top = &order[..n_elite.min(order.len())];
-        let elites: Vec<&[f32]> = top.iter().map(|&e| &pop[e * d..(e + 1) * d]).collect();
-        (mean, std) = fit_gaussian(&elites, cfg.min_std);
-        parents = top
+        parents = order[..n_elite.min(order.len())]
             .iter()
             .map(|&e| (pop[e * d..(e + 1) * d].to_vec(), is_seed[e]))
             .collect();
+        let elites: Vec<&[f32]> = parents.iter().map(|(p, _)| p.as_slice()).collect();
+        (mean, std) = fit_gaussian(&elites, cfg.min_std);
     }
     CemResult {
         best: best.1,
