@@ -2,7 +2,9 @@
 //! without averaging them.
 
 use ipso_data::episodes::Episodes;
-use ipso_policy::train::{NetworkConfig, RunOptions, TrainConfig, Trainer, run_training};
+use ipso_policy::train::{
+    NetworkConfig, RunOptions, TrainConfig, Trainer, run_training, snapshot_dir,
+};
 use ipso_policy::{DiffusionPolicy, train::OptimConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -102,6 +104,45 @@ fn resumed_run_equals_uninterrupted_run() {
         pb.predict_noise(&x, &[5.0], &c),
     );
     assert!(ea.iter().zip(&eb).all(|(u, v)| (u - v).abs() <= 1e-6));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn snapshots_keep_the_ema_policy_of_their_step_and_survive_a_resume_with_another_period() {
+    let data = bimodal(20, 0);
+    let mut cfg = small_config(8);
+    cfg.network.down_dims = vec![8, 16];
+    cfg.network.step_embed_dim = 8;
+    cfg.snapshot_every = 2;
+    let tmp = std::env::temp_dir().join(format!("ipso-snapshots-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let mut first = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    run_training(&mut first, &opts(&tmp, Some(4), false)).unwrap();
+    // Resuming with another snapshot period is allowed; another learning rate is not.
+    let mut other = cfg.clone();
+    other.optim.lr *= 2.0;
+    let mut refused = Trainer::new(other, &data, serde_json::Value::Null).unwrap();
+    assert!(run_training(&mut refused, &opts(&tmp, None, true)).is_err());
+    cfg.snapshot_every = 3;
+    let mut second = Trainer::new(cfg, &data, serde_json::Value::Null).unwrap();
+    let r = run_training(&mut second, &opts(&tmp, None, true)).unwrap();
+    assert!(r.finished);
+    // Steps 2 and 4 (period 2, before the resume) and 6 (period 3, after it); none at the
+    // final step 8, whose policy is `policy/`.
+    let kept: Vec<usize> = (1..=8)
+        .filter(|&s| snapshot_dir(&tmp, s).exists())
+        .collect();
+    assert_eq!(kept, [2, 4, 6]);
+    assert!(tmp.join("policy").exists());
+    let at2 = DiffusionPolicy::load(&snapshot_dir(&tmp, 2)).unwrap();
+    let at4 = DiffusionPolicy::load(&snapshot_dir(&tmp, 4)).unwrap();
+    assert_eq!((at2.meta.train_step, at4.meta.train_step), (2, 4));
+    let x = vec![0.1f32; H * 2];
+    let c = vec![0.0f32; 2];
+    assert_ne!(
+        at2.predict_noise(&x, &[5.0], &c),
+        at4.predict_noise(&x, &[5.0], &c)
+    );
     let _ = std::fs::remove_dir_all(&tmp);
 }
 

@@ -68,6 +68,11 @@ pub struct TrainConfig {
     pub val_windows: usize,
     /// Write a resumable checkpoint every this many steps (0: only at the end).
     pub checkpoint_every: usize,
+    /// Also keep the EMA policy of every this many steps, as `snapshots/step_NNNNNN/` (0: off),
+    /// so that checkpoints can be compared afterwards. Changes no result, so a run may be
+    /// resumed with another value.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub snapshot_every: usize,
     /// How gradients are computed: `"fast"` (default; the hand-written backward pass of
     /// `fast::FastUnet::loss_and_grads`, several times quicker) or `"burn"` (burn autodiff on
     /// the flex backend, the reference). Both feed the same AdamW and EMA.
@@ -76,6 +81,11 @@ pub struct TrainConfig {
     /// (a warm start: the schedule, optimiser state and EMA begin anew). Relative paths are
     /// taken from the working directory.
     pub init_from: Option<String>,
+}
+
+/// Serde helper: leave a zero count out of the written config.
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl Default for TrainConfig {
@@ -95,6 +105,7 @@ impl Default for TrainConfig {
             val_every: 500,
             val_windows: 512,
             checkpoint_every: 1000,
+            snapshot_every: 0,
             backend: BACKEND_FAST.into(),
             init_from: None,
         }
@@ -113,6 +124,14 @@ impl TrainConfig {
             n_groups: self.network.n_groups,
             step_embed_dim: self.network.step_embed_dim,
         }
+    }
+
+    /// Whether a checkpoint written with `other` can be resumed under this config: the same
+    /// in everything that changes results (`snapshot_every` does not).
+    pub fn resumes(&self, other: &TrainConfig) -> bool {
+        let mut theirs = other.clone();
+        theirs.snapshot_every = self.snapshot_every;
+        theirs == *self
     }
 
     /// Check settings that no network config catches.

@@ -10,6 +10,6 @@ mod warm_start;
 pub use config::{BACKEND_BURN, BACKEND_FAST, NetworkConfig, TrainConfig};
 pub use optimizer::{OptimConfig, OptimState};
 pub use params::{param_shapes, param_values, set_params, update_params};
-pub use run::{RunOptions, TrainReport, checkpoint_dir, policy_dir, run_training};
+pub use run::{RunOptions, TrainReport, checkpoint_dir, policy_dir, run_training, snapshot_dir};
 pub use trainer::Trainer;
 pub use warm_start::warm_start_params;

@@ -1,5 +1,5 @@
 //! Driving a training run: resume, progress bar, JSONL log, validation, periodic checkpoints,
-//! and the final policy directory.
+//! optional policy snapshots, and the final policy directory.
 
 use super::trainer::Trainer;
 use crate::error::{PolicyError, Result, io_err};
@@ -59,6 +59,11 @@ pub fn checkpoint_dir(out: &Path) -> PathBuf {
 /// Final policy directory of a run.
 pub fn policy_dir(out: &Path) -> PathBuf {
     out.join("policy")
+}
+
+/// Directory of the EMA policy kept at `step` (`snapshot_every`).
+pub fn snapshot_dir(out: &Path, step: usize) -> PathBuf {
+    out.join("snapshots").join(format!("step_{step:06}"))
 }
 
 /// Run (or resume) training until the configured steps or `opts.stop_at`.
@@ -133,6 +138,11 @@ pub fn run_training(trainer: &mut Trainer<'_>, opts: &RunOptions) -> Result<Trai
                 line_val.unwrap_or(f32::NAN),
                 (done - start_step) as f64 / started.elapsed().as_secs_f64()
             );
+        }
+        if cfg.snapshot_every > 0 && done.is_multiple_of(cfg.snapshot_every) && done < cfg.steps {
+            trainer
+                .ema_policy()?
+                .save(&snapshot_dir(&opts.out_dir, done))?;
         }
         if cfg.checkpoint_every > 0 && done.is_multiple_of(cfg.checkpoint_every) && done < end {
             trainer.save_checkpoint(&ckpt)?;

@@ -352,7 +352,7 @@ impl<'a> Trainer<'a> {
                 path: path.clone(),
                 msg: e.to_string(),
             })?;
-        if record.config != self.cfg {
+        if !self.cfg.resumes(&record.config) {
             return Err(PolicyError::Config(format!(
                 "{}: the checkpoint was written with another training config; resume needs the same one",
                 path.display()
