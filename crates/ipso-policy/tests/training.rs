@@ -55,6 +55,21 @@ fn small_config(steps: usize) -> TrainConfig {
     }
 }
 
+/// [`small_config`] with the tiniest network: for tests of the run's mechanics, not learning.
+fn tiny_config(steps: usize) -> TrainConfig {
+    let mut cfg = small_config(steps);
+    cfg.network.down_dims = vec![8, 16];
+    cfg.network.step_embed_dim = 8;
+    cfg
+}
+
+/// An empty scratch directory of this test process.
+fn scratch(name: &str) -> std::path::PathBuf {
+    let tmp = std::env::temp_dir().join(format!("ipso-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    tmp
+}
+
 fn opts(dir: &std::path::Path, stop_at: Option<usize>, resume: bool) -> RunOptions {
     RunOptions {
         out_dir: dir.to_path_buf(),
@@ -67,11 +82,8 @@ fn opts(dir: &std::path::Path, stop_at: Option<usize>, resume: bool) -> RunOptio
 #[test]
 fn resumed_run_equals_uninterrupted_run() {
     let data = bimodal(20, 0);
-    let mut cfg = small_config(8);
-    cfg.network.down_dims = vec![8, 16];
-    cfg.network.step_embed_dim = 8;
-    let tmp = std::env::temp_dir().join(format!("ipso-resume-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
+    let cfg = tiny_config(8);
+    let tmp = scratch("resume");
 
     let mut full = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
     run_training(&mut full, &opts(&tmp.join("full"), None, false)).unwrap();
@@ -110,12 +122,9 @@ fn resumed_run_equals_uninterrupted_run() {
 #[test]
 fn snapshots_keep_the_ema_policy_of_their_step_and_survive_a_resume_with_another_period() {
     let data = bimodal(20, 0);
-    let mut cfg = small_config(8);
-    cfg.network.down_dims = vec![8, 16];
-    cfg.network.step_embed_dim = 8;
+    let mut cfg = tiny_config(8);
     cfg.snapshot_every = 2;
-    let tmp = std::env::temp_dir().join(format!("ipso-snapshots-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
+    let tmp = scratch("snapshots");
     let mut first = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
     run_training(&mut first, &opts(&tmp, Some(4), false)).unwrap();
     // Resuming with another snapshot period is allowed; another learning rate is not.
@@ -150,8 +159,7 @@ fn snapshots_keep_the_ema_policy_of_their_step_and_survive_a_resume_with_another
 fn learns_both_modes_of_a_bimodal_task() {
     let data = bimodal(64, 0);
     let cfg = small_config(1500);
-    let tmp = std::env::temp_dir().join(format!("ipso-bimodal-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
+    let tmp = scratch("bimodal");
     let mut trainer = Trainer::new(cfg, &data, serde_json::Value::Null).unwrap();
     let report = run_training(&mut trainer, &opts(&tmp, None, false)).unwrap();
     println!("trained: {report:?}");
@@ -179,9 +187,7 @@ fn learns_both_modes_of_a_bimodal_task() {
 #[test]
 fn fast_and_burn_backends_take_the_same_steps() {
     let data = bimodal(20, 0);
-    let mut cfg = small_config(6);
-    cfg.network.down_dims = vec![8, 16];
-    cfg.network.step_embed_dim = 8;
+    let mut cfg = tiny_config(6);
     let mut losses = Vec::new();
     for backend in ["fast", "burn"] {
         cfg.backend = backend.into();
@@ -205,12 +211,9 @@ fn fast_and_burn_backends_take_the_same_steps() {
 fn fourier_observation_features_widen_the_condition_and_survive_save_and_load() {
     use ipso_policy::features::ObsFeatures;
     let data = bimodal(20, 0);
-    let mut cfg = small_config(3);
-    cfg.network.down_dims = vec![8, 16];
-    cfg.network.step_embed_dim = 8;
+    let mut cfg = tiny_config(3);
     cfg.obs_features = ObsFeatures { fourier_octaves: 3 };
-    let tmp = std::env::temp_dir().join(format!("ipso-features-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
+    let tmp = scratch("features");
     let mut t = Trainer::new(cfg, &data, serde_json::Value::Null).unwrap();
     run_training(&mut t, &opts(&tmp, None, false)).unwrap();
     let p = DiffusionPolicy::load(&tmp.join("policy")).unwrap();
@@ -233,11 +236,8 @@ fn fourier_observation_features_widen_the_condition_and_survive_save_and_load() 
 #[test]
 fn warm_start_begins_from_the_policy_weights_and_refuses_another_network() {
     let data = bimodal(20, 0);
-    let mut cfg = small_config(3);
-    cfg.network.down_dims = vec![8, 16];
-    cfg.network.step_embed_dim = 8;
-    let tmp = std::env::temp_dir().join(format!("ipso-warm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
+    let cfg = tiny_config(3);
+    let tmp = scratch("warm");
     let mut t = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
     run_training(&mut t, &opts(&tmp.join("first"), None, false)).unwrap();
     let first = tmp.join("first/policy");
