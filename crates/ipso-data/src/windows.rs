@@ -1,6 +1,8 @@
 //! Windowed sampling of episodes for diffusion-policy training: windows of `horizon` steps
 //! starting `obs_steps - 1` steps in the past, with the episode's edge frames repeated where a
-//! window runs past either end (pad before = obs_steps - 1, pad after = action_steps - 1).
+//! window runs past either end (pad before = obs_steps - 1; pad after = action_steps - 1 in the
+//! reference, or up to horizon - obs_steps, so that episodes shorter than the horizon still
+//! count while every window's current observation stays inside its episode).
 
 use crate::episodes::{EpisodeError, Episodes};
 use rand::SeedableRng;
@@ -14,8 +16,21 @@ pub struct WindowSpec {
     pub horizon: usize,
     /// Observation steps To at the start of the window.
     pub obs_steps: usize,
-    /// Executed action steps Ta (sets the padding after the episode end to Ta - 1).
-    pub action_steps: usize,
+    /// Steps a window may run past the episode's end (the reference: Ta - 1, the executed
+    /// action steps less one; at most `horizon - obs_steps`). An episode gives windows only if
+    /// it is at least `horizon - pad_after - obs_steps + 1` steps long.
+    pub pad_after: usize,
+}
+
+impl WindowSpec {
+    /// The reference windows: padding after the end of `action_steps - 1`.
+    pub fn reference(horizon: usize, obs_steps: usize, action_steps: usize) -> Self {
+        Self {
+            horizon,
+            obs_steps,
+            pad_after: action_steps.max(1) - 1,
+        }
+    }
 }
 
 /// All windows of a set of episodes.
@@ -51,13 +66,17 @@ impl<'a> WindowDataset<'a> {
         ids: &[usize],
         spec: WindowSpec,
     ) -> Result<Self, EpisodeError> {
-        if spec.horizon == 0 || spec.obs_steps == 0 || spec.obs_steps > spec.horizon {
+        if spec.horizon == 0
+            || spec.obs_steps == 0
+            || spec.obs_steps > spec.horizon
+            || spec.pad_after + spec.obs_steps > spec.horizon
+        {
             return Err(EpisodeError::Inconsistent(format!(
-                "window spec needs 0 < obs_steps <= horizon, got {spec:?}"
+                "window spec needs 0 < obs_steps <= horizon and pad_after <= horizon - obs_steps, got {spec:?}"
             )));
         }
         let pad_before = spec.obs_steps as i64 - 1;
-        let pad_after = spec.action_steps.max(1) as i64 - 1;
+        let pad_after = spec.pad_after as i64;
         let mut index = Vec::new();
         for &e in ids {
             if e >= episodes.num_episodes() {
@@ -130,11 +149,7 @@ mod tests {
     #[test]
     fn windows_pad_with_edge_frames() {
         let eps = two_episodes();
-        let spec = WindowSpec {
-            horizon: 4,
-            obs_steps: 2,
-            action_steps: 2,
-        };
+        let spec = WindowSpec::reference(4, 2, 2);
         let ds = WindowDataset::new(&eps, &[0, 1], spec).unwrap();
         // Episode of length L gives L - H + (Ta - 1) + (To - 1) + 1 windows: 3-4+1+1+1 = 2, 5-4+3 = 4.
         assert_eq!(ds.len(), 6);
@@ -150,6 +165,35 @@ mod tests {
     }
 
     #[test]
+    fn a_longer_padding_keeps_episodes_shorter_than_the_horizon() {
+        let eps = two_episodes();
+        // H = 6 is longer than episode 0 (3 steps) and episode 1 (5 steps): the reference
+        // padding (Ta - 1 = 1) leaves episode 0 out (L - H + (Ta - 1) + (To - 1) + 1 =
+        // 3 - 6 + 1 + 1 + 1 = 0 windows) and gives episode 1 5 - 6 + 3 = 2.
+        let reference = WindowDataset::new(&eps, &[0, 1], WindowSpec::reference(6, 2, 2)).unwrap();
+        assert_eq!(reference.len(), 2);
+        // Padding up to H - To = 4: every start from -1 to L - 2 (the current observation is
+        // the episode's last), so 3 + 5 windows.
+        let long = WindowSpec {
+            horizon: 6,
+            obs_steps: 2,
+            pad_after: 4,
+        };
+        let ds = WindowDataset::new(&eps, &[0, 1], long).unwrap();
+        assert_eq!(ds.len(), 8);
+        // The last window of episode 0 starts at its step 1: its final frame repeated after.
+        let (mut o, mut a) = (vec![], vec![]);
+        ds.push_window(2, &mut o, &mut a);
+        assert_eq!(o, vec![1.0, 2.0]);
+        assert_eq!(a, vec![10.0, 20.0, 20.0, 20.0, 20.0, 20.0]);
+        let too_long = WindowSpec {
+            pad_after: 5,
+            ..long
+        };
+        assert!(WindowDataset::new(&eps, &[0], too_long).is_err());
+    }
+
+    #[test]
     fn split_is_seeded_and_disjoint() {
         let (t1, v1) = split_episodes(50, 0.02, 7);
         let (t2, v2) = split_episodes(50, 0.02, 7);
@@ -162,17 +206,9 @@ mod tests {
     #[test]
     fn rejects_bad_spec_and_ids() {
         let eps = two_episodes();
-        let bad = WindowSpec {
-            horizon: 2,
-            obs_steps: 3,
-            action_steps: 1,
-        };
+        let bad = WindowSpec::reference(2, 3, 1);
         assert!(WindowDataset::new(&eps, &[0], bad).is_err());
-        let ok = WindowSpec {
-            horizon: 2,
-            obs_steps: 1,
-            action_steps: 1,
-        };
+        let ok = WindowSpec::reference(2, 1, 1);
         assert!(WindowDataset::new(&eps, &[5], ok).is_err());
     }
 }

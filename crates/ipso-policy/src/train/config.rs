@@ -4,6 +4,7 @@ use super::optimizer::OptimConfig;
 use crate::config::UnetConfig;
 use crate::features::ObsFeatures;
 use crate::schedule::ScheduleConfig;
+use ipso_data::windows::WindowSpec;
 use serde::{Deserialize, Serialize};
 
 /// [`TrainConfig::backend`] value for the hand-written backward pass.
@@ -46,6 +47,12 @@ pub struct TrainConfig {
     pub obs_steps: usize,
     /// Executed action steps Ta.
     pub action_steps: usize,
+    /// Steps a training window may run past its episode's end, the last frame repeated
+    /// (default: Ta - 1, the reference; at most horizon - obs_steps). A long horizon needs
+    /// more, or every episode shorter than about the horizon is left out of training. Not
+    /// written when left at the default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pad_after: Option<usize>,
     /// Network size.
     pub network: NetworkConfig,
     /// Condition features of the observations (default: the normalised observation only).
@@ -94,6 +101,7 @@ impl Default for TrainConfig {
             horizon: 16,
             obs_steps: 2,
             action_steps: 8,
+            pad_after: None,
             network: NetworkConfig::default(),
             obs_features: ObsFeatures::default(),
             schedule: ScheduleConfig::default(),
@@ -134,6 +142,15 @@ impl TrainConfig {
         theirs == *self
     }
 
+    /// How training windows are cut: the reference padding unless `pad_after` is set.
+    pub fn window_spec(&self) -> WindowSpec {
+        let reference = WindowSpec::reference(self.horizon, self.obs_steps, self.action_steps);
+        WindowSpec {
+            pad_after: self.pad_after.unwrap_or(reference.pad_after),
+            ..reference
+        }
+    }
+
     /// Check settings that no network config catches.
     pub fn validate(&self) -> Result<(), String> {
         self.obs_features.validate()?;
@@ -152,6 +169,14 @@ impl TrainConfig {
                 self.action_steps, self.horizon
             ));
         }
+        if let Some(p) = self.pad_after
+            && p + self.obs_steps > self.horizon
+        {
+            return Err(format!(
+                "pad_after {p} must be at most horizon - obs_steps ({})",
+                self.horizon.saturating_sub(self.obs_steps)
+            ));
+        }
         if self.backend != BACKEND_FAST && self.backend != BACKEND_BURN {
             return Err(format!(
                 "backend must be \"{BACKEND_FAST}\" or \"{BACKEND_BURN}\", got {:?}",
@@ -162,5 +187,41 @@ impl TrainConfig {
             return Err(format!("lr must be positive, got {}", self.optim.lr));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn windows_pad_by_the_executed_steps_unless_told_and_refuse_too_much() {
+        let cfg = TrainConfig {
+            horizon: 64,
+            obs_steps: 2,
+            action_steps: 8,
+            ..TrainConfig::default()
+        };
+        assert_eq!(cfg.window_spec().pad_after, 7);
+        let long = TrainConfig {
+            pad_after: Some(62),
+            ..cfg.clone()
+        };
+        assert_eq!(long.window_spec().pad_after, 62);
+        assert!(long.validate().is_ok());
+        let too_long = TrainConfig {
+            pad_after: Some(63),
+            ..cfg.clone()
+        };
+        let e = too_long.validate().unwrap_err();
+        assert!(
+            e.contains("pad_after 63 must be at most horizon - obs_steps (62)"),
+            "{e}"
+        );
+        // Left at the default, the option is not written (earlier configs keep their text).
+        let text = serde_json::to_string(&cfg).unwrap();
+        assert!(!text.contains("pad_after"), "{text}");
+        let text = serde_json::to_string(&long).unwrap();
+        assert!(text.contains("\"pad_after\":62"), "{text}");
     }
 }

@@ -20,7 +20,7 @@ use crate::unet::{ConditionalUnet1d, NamedTensor, reset_parameters};
 use burn::tensor::{Device, Tensor, TensorData};
 use ipso_data::episodes::Episodes;
 use ipso_data::normalizer::MinMaxNormalizer;
-use ipso_data::windows::{WindowDataset, WindowSpec, split_episodes};
+use ipso_data::windows::{WindowDataset, split_episodes};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -74,11 +74,7 @@ impl<'a> Trainer<'a> {
         let unet_cfg = cfg.unet(episodes.obs_dim, episodes.action_dim);
         unet_cfg.validate().map_err(PolicyError::Config)?;
         let schedule = NoiseSchedule::new(cfg.schedule.clone()).map_err(PolicyError::Config)?;
-        let spec = WindowSpec {
-            horizon: cfg.horizon,
-            obs_steps: cfg.obs_steps,
-            action_steps: cfg.action_steps,
-        };
+        let spec = cfg.window_spec();
         let (train_ids, val_ids) =
             split_episodes(episodes.num_episodes(), cfg.val_fraction, cfg.seed);
         let train = WindowDataset::new(episodes, &train_ids, spec)?;
