@@ -31,6 +31,25 @@ impl WindowSpec {
             pad_after: action_steps.max(1) - 1,
         }
     }
+
+    /// Check the spec: 0 < obs_steps <= horizon and pad_after <= horizon - obs_steps; the
+    /// message names the setting.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.horizon == 0 || self.obs_steps == 0 || self.obs_steps > self.horizon {
+            return Err(format!(
+                "obs_steps {} must be in 1..=horizon ({})",
+                self.obs_steps, self.horizon
+            ));
+        }
+        if self.pad_after + self.obs_steps > self.horizon {
+            return Err(format!(
+                "pad_after {} must be at most horizon - obs_steps ({})",
+                self.pad_after,
+                self.horizon - self.obs_steps
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// All windows of a set of episodes.
@@ -66,15 +85,8 @@ impl<'a> WindowDataset<'a> {
         ids: &[usize],
         spec: WindowSpec,
     ) -> Result<Self, EpisodeError> {
-        if spec.horizon == 0
-            || spec.obs_steps == 0
-            || spec.obs_steps > spec.horizon
-            || spec.pad_after + spec.obs_steps > spec.horizon
-        {
-            return Err(EpisodeError::Inconsistent(format!(
-                "window spec needs 0 < obs_steps <= horizon and pad_after <= horizon - obs_steps, got {spec:?}"
-            )));
-        }
+        spec.validate()
+            .map_err(|e| EpisodeError::Inconsistent(format!("window spec {spec:?}: {e}")))?;
         let pad_before = spec.obs_steps as i64 - 1;
         let pad_after = spec.pad_after as i64;
         let mut index = Vec::new();

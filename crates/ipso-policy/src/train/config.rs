@@ -169,14 +169,7 @@ impl TrainConfig {
                 self.action_steps, self.horizon
             ));
         }
-        if let Some(p) = self.pad_after
-            && p + self.obs_steps > self.horizon
-        {
-            return Err(format!(
-                "pad_after {p} must be at most horizon - obs_steps ({})",
-                self.horizon.saturating_sub(self.obs_steps)
-            ));
-        }
+        self.window_spec().validate()?;
         if self.backend != BACKEND_FAST && self.backend != BACKEND_BURN {
             return Err(format!(
                 "backend must be \"{BACKEND_FAST}\" or \"{BACKEND_BURN}\", got {:?}",
