@@ -46,6 +46,15 @@ pub struct MazeDemoParams {
     pub lateral: f64,
     /// Largest offset of the start from its cell centre, per axis. Default 0.2.
     pub start_jitter: f64,
+    /// Largest offset of the goal point from its cell centre, per axis. Default 0 (goals at
+    /// cell centres). A policy trained on jittered goals is asked for any point of a free cell
+    /// more faithfully (IPSO's redirected samples ask it for arbitrary points).
+    pub goal_jitter: f64,
+    /// Clearance from the walls required near the start (within one cell of it), where
+    /// `start_jitter` may then reach up to 0.5 − this; beyond that the path keeps
+    /// `wall_margin` as everywhere. 0 (default): off, the start keeps `wall_margin` too. Lower
+    /// values teach the policy to leave a wall it has come close to.
+    pub start_clearance: f64,
     /// Smallest allowed distance from any wall along every step. Default 0.25: corners are
     /// rounded well inside the corridor, so a policy that imitates them has room to err.
     pub wall_margin: f64,
@@ -72,6 +81,8 @@ impl Default for MazeDemoParams {
             wobble: 0.1,
             lateral: 0.12,
             start_jitter: 0.2,
+            goal_jitter: 0.0,
+            start_clearance: 0.0,
             wall_margin: 0.25,
             route_slack: 4,
             max_routes: 32,
@@ -84,6 +95,15 @@ impl Default for MazeDemoParams {
 }
 
 impl MazeDemoParams {
+    /// The wall clearance required within one cell of the start.
+    pub fn near_start_margin(&self) -> f64 {
+        if self.start_clearance > 0.0 {
+            self.start_clearance
+        } else {
+            self.wall_margin
+        }
+    }
+
     /// Check ranges; every field a user may set in a config is covered.
     pub fn validate(&self) -> Result<(), DemoError> {
         let bad = |name: &'static str, reason: &'static str| Err(DemoError::Param { name, reason });
@@ -115,8 +135,19 @@ impl MazeDemoParams {
         if !(fin(self.lateral) && (0.0..room).contains(&self.lateral)) {
             return bad("lateral", "must be in [0, 0.5 - wall_margin)");
         }
-        if !(fin(self.start_jitter) && (0.0..room).contains(&self.start_jitter)) {
-            return bad("start_jitter", "must be in [0, 0.5 - wall_margin)");
+        if !(fin(self.start_clearance) && (0.0..=self.wall_margin).contains(&self.start_clearance))
+        {
+            return bad("start_clearance", "must be in [0, wall_margin] (0: off)");
+        }
+        let start_room = 0.5 - self.near_start_margin();
+        if !(fin(self.start_jitter) && (0.0..start_room).contains(&self.start_jitter)) {
+            return bad(
+                "start_jitter",
+                "must be in [0, 0.5 - start_clearance) (0.5 - wall_margin when start_clearance is 0)",
+            );
+        }
+        if !(fin(self.goal_jitter) && (0.0..room).contains(&self.goal_jitter)) {
+            return bad("goal_jitter", "must be in [0, 0.5 - wall_margin)");
         }
         if self.max_routes == 0 || self.max_attempts == 0 {
             return bad("max_routes/max_attempts", "must be >= 1");
@@ -180,7 +211,7 @@ pub enum DemoError {
 pub struct MazeDemo {
     /// The grid route followed.
     pub route: Vec<Cell>,
-    /// Goal point (the goal cell's centre).
+    /// Goal point (the goal cell's centre, moved by `goal_jitter`).
     pub goal: Point,
     /// Positions, `actions.len() + 1` of them (the first is the start).
     pub positions: Vec<Point>,
@@ -221,7 +252,7 @@ pub fn generate_demo(
         .iter()
         .map(|r| 0.5f64.powf((r.len() - shortest) as f64 / 2.0))
         .collect();
-    let goal_pt = MazeLayout::centre(goal);
+    let goal_centre = MazeLayout::centre(goal);
     for attempt in 0..params.max_attempts {
         // The second half of the attempts falls back to no jitter (the smoothed centre line).
         let jitter = if attempt < params.max_attempts.div_ceil(2) {
@@ -238,16 +269,8 @@ pub fn generate_demo(
                 pick <= 0.0
             })
             .map_or(&routes[routes.len() - 1], |(r, _)| r);
-        let j = params.start_jitter * jitter;
-        let c = MazeLayout::centre(start);
-        let start_pt = if j > 0.0 {
-            [
-                c[0] + rng.random_range(-j..=j),
-                c[1] + rng.random_range(-j..=j),
-            ]
-        } else {
-            c
-        };
+        let start_pt = jittered(MazeLayout::centre(start), params.start_jitter * jitter, rng);
+        let goal_pt = jittered(goal_centre, params.goal_jitter * jitter, rng);
         let wps = motion::waypoints(route, start_pt, goal_pt, params.lateral * jitter, rng);
         let path = motion::ArcPath::new(motion::chaikin(&wps, params.smoothing));
         let profile = motion::SpeedProfile {
@@ -262,9 +285,15 @@ pub fn generate_demo(
         let n_hold = rng.random_range(params.hold_steps.0..=params.hold_steps.1);
         let last = positions[positions.len() - 1];
         positions.extend(motion::hold(last, goal_pt, n_hold, params.hold_noise, rng));
-        let safe = positions
-            .windows(2)
-            .all(|w| !segment_hits_wall(layout, w[0], w[1], params.wall_margin));
+        let near_start = |p: &Point| (p[0] - start_pt[0]).hypot(p[1] - start_pt[1]) <= 1.0;
+        let safe = positions.windows(2).all(|w| {
+            let margin = if near_start(&w[0]) && near_start(&w[1]) {
+                params.near_start_margin()
+            } else {
+                params.wall_margin
+            };
+            !segment_hits_wall(layout, w[0], w[1], margin)
+        });
         if !safe {
             continue;
         }
@@ -286,6 +315,18 @@ pub fn generate_demo(
         });
     }
     Err(DemoError::NoSafeMotion(start, goal, params.max_attempts))
+}
+
+/// `c` moved by a uniform offset of at most `j` per axis (no draw when `j` is 0).
+fn jittered(c: Point, j: f64, rng: &mut impl Rng) -> Point {
+    if j > 0.0 {
+        [
+            c[0] + rng.random_range(-j..=j),
+            c[1] + rng.random_range(-j..=j),
+        ]
+    } else {
+        c
+    }
 }
 
 /// The random generator of episode `index` for `seed` (ChaCha8, stream = index).

@@ -1,7 +1,8 @@
 //! IPSO's optional extras on the shipped maze policy: redirected policy samples keep plans out
 //! of walls more often; warm start carries a plan over only after planning; a chosen
 //! redirected target is followed for the committed replans; settings a task cannot serve are
-//! refused when the controller is built.
+//! refused when the controller is built; a replan can pick the medoid or the best-aligned of
+//! its policy draws.
 
 mod common;
 
@@ -229,4 +230,50 @@ fn a_chosen_redirected_target_is_followed_for_the_committed_replans() {
     .map(|_| ())
     .unwrap_err();
     assert!(err.contains("ipso.commit_replans"), "{err}");
+}
+
+#[test]
+fn a_picked_sample_is_the_medoid_or_the_best_aligned_of_the_draws() {
+    use ipso_steer::alignment::alignment_cost;
+    use ipso_steer::ipso::{SamplePick, medoid_costs};
+    let p = policy();
+    let (agent, goal, _) = CASES[1];
+    let o = obs(agent, goal);
+    let state = [agent[0] as f64, agent[1] as f64];
+    let per = p.horizon() * p.action_dim();
+    let mut picked = Vec::new();
+    for (pick, seed) in [(SamplePick::Medoid, 4u64), (SamplePick::Aligned, 5)] {
+        let cfg = IpsoConfig {
+            sample_pick: pick,
+            ..IpsoConfig::default()
+        };
+        // No obstacle: the policy acts, with the sample picked from the controller's draws,
+        // which a generator seeded alike reproduces.
+        let d = ipso_decide(&p, &cost(&[]), &cfg, &o, state, seed);
+        assert!(!d.planned);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let draws = p.sample(&o, cfg.policy_samples, &mut rng).unwrap();
+        let mut norm = draws.clone();
+        p.normalize_actions(&mut norm);
+        let costs = match pick {
+            SamplePick::Medoid => medoid_costs(&norm, per),
+            _ => {
+                let cond = p.normalize_obs(&o).unwrap();
+                alignment_cost(&p, &cond, &norm, &cfg.alignment, &mut rng)
+            }
+        };
+        let best = ipso_steer::phr::argmin_first(&costs);
+        assert_eq!(
+            d.samples[0],
+            draws[best * per..(best + 1) * per],
+            "{pick:?}"
+        );
+        picked.push(best);
+    }
+    // Not the first draw by accident: these seeds pick others.
+    assert!(picked.iter().all(|&k| k > 0), "picked {picked:?}");
+    // The default executes the first draw.
+    let d = ipso_decide(&p, &cost(&[]), &IpsoConfig::default(), &o, state, 3);
+    let draws = p.sample(&o, 8, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    assert_eq!(d.samples[0], draws[..per]);
 }

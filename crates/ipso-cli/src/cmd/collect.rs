@@ -40,6 +40,16 @@ pub struct CollectMazeArgs {
     /// How many demonstrations the PNG shows.
     #[arg(long, default_value_t = 8)]
     pub render_count: usize,
+    /// Largest offset of a start from its cell centre, per axis (cells; default 0.2).
+    #[arg(long)]
+    pub start_jitter: Option<f64>,
+    /// Largest offset of a goal from its cell centre, per axis (cells; default 0: centres).
+    #[arg(long)]
+    pub goal_jitter: Option<f64>,
+    /// Wall clearance required within one cell of the start (cells; default 0: off, the
+    /// wall margin of 0.25 everywhere); lets `--start-jitter` reach up to 0.5 minus it.
+    #[arg(long)]
+    pub start_clearance: Option<f64>,
 }
 
 /// Run `ipso collect`.
@@ -62,7 +72,14 @@ fn maze(a: CollectMazeArgs) -> Result<()> {
             a.out.display()
         );
     }
-    let params = MazeDemoParams::default();
+    let d = MazeDemoParams::default();
+    let params = MazeDemoParams {
+        start_jitter: a.start_jitter.unwrap_or(d.start_jitter),
+        goal_jitter: a.goal_jitter.unwrap_or(d.goal_jitter),
+        start_clearance: a.start_clearance.unwrap_or(d.start_clearance),
+        ..d
+    };
+    params.validate()?;
     let t0 = Instant::now();
     let n = a.episodes;
     let every = (n / 100).max(1);

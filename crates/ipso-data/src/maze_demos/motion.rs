@@ -6,7 +6,7 @@ use ipso_envs::maze::{Cell, MazeLayout, Point};
 use rand::Rng;
 
 /// Waypoints for a route: the start point, each intermediate cell centre moved by a random
-/// offset of at most `lateral` per axis, and the goal (a cell centre, not moved).
+/// offset of at most `lateral` per axis, and the goal (not moved).
 pub fn waypoints(
     route: &[Cell],
     start: Point,

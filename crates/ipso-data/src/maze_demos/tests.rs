@@ -67,6 +67,76 @@ fn demonstrations_never_touch_walls_and_always_reach_their_goal() {
 }
 
 #[test]
+fn jittered_goals_and_near_wall_starts_keep_their_clearances() {
+    let p = MazeDemoParams {
+        start_jitter: 0.4,
+        goal_jitter: 0.2,
+        start_clearance: 0.05,
+        ..MazeDemoParams::default()
+    };
+    let layout = MazeLayout::large();
+    let demos = generate_maze_demos(&layout, &p, 80, 3, |_| {}).unwrap();
+    let (mut off_centre_goals, mut near_wall_starts) = (0, 0);
+    for (i, d) in demos.iter().enumerate() {
+        let start = d.positions[0];
+        let goal_cell = *d.route.last().unwrap();
+        assert_eq!(layout.cell_of(d.goal), Some(goal_cell), "demo {i}");
+        let c = MazeLayout::centre(goal_cell);
+        let off = (d.goal[0] - c[0]).abs().max((d.goal[1] - c[1]).abs());
+        assert!(
+            off <= p.goal_jitter + 1e-12,
+            "demo {i}: goal {off} off centre"
+        );
+        off_centre_goals += usize::from(off > 0.05);
+        near_wall_starts += usize::from(wall_clearance(&layout, start, 1.0) < p.wall_margin);
+        for &x in &d.positions {
+            let near_start = (x[0] - start[0]).hypot(x[1] - start[1]) <= 1.0;
+            let need = if near_start {
+                p.start_clearance
+            } else {
+                p.wall_margin
+            };
+            assert!(
+                wall_clearance(&layout, x, 1.0) >= need - 1e-9,
+                "demo {i}: {x:?} nearer a wall than {need}"
+            );
+        }
+        let last = d.positions[d.positions.len() - 1];
+        assert!((last[0] - d.goal[0]).hypot(last[1] - d.goal[1]) < 0.05);
+    }
+    // The options do something: most goals leave the centre, many starts come near a wall.
+    assert!(
+        off_centre_goals > 40,
+        "{off_centre_goals} of 80 goals off centre"
+    );
+    assert!(
+        near_wall_starts > 10,
+        "{near_wall_starts} of 80 starts near a wall"
+    );
+    // Out of range: a clearance above the margin, a jitter that would reach the wall.
+    let bad = MazeDemoParams {
+        start_clearance: 0.3,
+        ..MazeDemoParams::default()
+    };
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("start_clearance")
+    );
+    let bad = MazeDemoParams {
+        goal_jitter: 0.3,
+        ..MazeDemoParams::default()
+    };
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("goal_jitter")
+    );
+}
+
+#[test]
 fn demonstrations_start_from_rest_and_end_with_a_hold() {
     let p = MazeDemoParams::default();
     let demos = generate_maze_demos(&MazeLayout::large(), &p, 30, 1, |_| {}).unwrap();

@@ -52,6 +52,11 @@ pub struct IpsoConfig {
     /// instead of turning back. 0 (default): off. Not written when off.
     #[serde(skip_serializing_if = "crate::is_zero")]
     pub commit_replans: usize,
+    /// Which of the policy's samples a replan considers (checked against the obstacle and
+    /// executed when free): the first (default, the reference method), or the one the policy
+    /// itself finds most typical. Not written when `first`.
+    #[serde(skip_serializing_if = "SamplePick::is_first")]
+    pub sample_pick: SamplePick,
     /// Pull the radial proposals towards the policy before scoring them: noise each to this
     /// level (a fraction of the training steps) and denoise it with the policy
     /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
@@ -60,6 +65,27 @@ pub struct IpsoConfig {
     /// keep the pulled one unless it is predicted to hit the obstacle more often. 0 (default):
     /// off.
     pub project_plan_level: f64,
+}
+
+/// How a replan picks the policy sample it checks and executes, among `policy_samples` draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SamplePick {
+    /// The first draw (the reference method).
+    #[default]
+    First,
+    /// The draw of lowest C_π: the one the policy restores best.
+    Aligned,
+    /// The medoid: the draw with the smallest summed distance to the others (normalised
+    /// actions), a consensus of the samples.
+    Medoid,
+}
+
+impl SamplePick {
+    /// True for the default (left out of records).
+    fn is_first(&self) -> bool {
+        *self == SamplePick::First
+    }
 }
 
 /// The default distances of the redirected targets (maze cells).
@@ -90,6 +116,7 @@ impl Default for IpsoConfig {
             redirect_distances: default_redirect(),
             warm_start: false,
             commit_replans: 0,
+            sample_pick: SamplePick::First,
             project_level: 0.0,
             project_plan_level: 0.0,
         }

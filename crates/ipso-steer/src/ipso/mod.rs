@@ -7,7 +7,7 @@
 
 mod config;
 
-pub use config::IpsoConfig;
+pub use config::{IpsoConfig, SamplePick};
 
 use crate::alignment::alignment_cost;
 use crate::cem::{cem_optimize, fit_gaussian};
@@ -109,7 +109,12 @@ impl<C: TaskCost> IpsoController<C> {
             return Ok(None);
         };
         let p = self.policy.clone();
-        let seq = p.sample(&obs, 1, ctx.rng)?;
+        let n = match self.cfg.sample_pick {
+            SamplePick::First => 1,
+            _ => self.cfg.policy_samples.max(1),
+        };
+        let seqs = p.sample(&obs, n, ctx.rng)?;
+        let seq = self.pick_sample(&obs, &seqs, ctx.rng)?.to_vec();
         if self.sample_violations(ctx.plan_state, &seq) > self.cfg.threshold {
             return Ok(None);
         }
@@ -120,6 +125,33 @@ impl<C: TaskCost> IpsoController<C> {
             samples: vec![seq],
             planned: false,
         }))
+    }
+
+    /// The policy sample (raw, one of `seqs` (N, H, A)) a replan checks and executes, drawn
+    /// for the raw observation history `obs` (`sample_pick`).
+    fn pick_sample<'s>(
+        &self,
+        obs: &[f32],
+        seqs: &'s [f32],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<&'s [f32], PolicyError> {
+        let p = &self.policy;
+        let per = p.horizon() * p.action_dim();
+        let n = seqs.len() / per;
+        if n <= 1 || self.cfg.sample_pick == SamplePick::First {
+            return Ok(&seqs[..per]);
+        }
+        let mut norm = seqs.to_vec();
+        p.normalize_actions(&mut norm);
+        let costs = match self.cfg.sample_pick {
+            SamplePick::Aligned => {
+                let cond = p.normalize_obs(obs)?;
+                alignment_cost(p, &cond, &norm, &self.cfg.alignment, rng)
+            }
+            _ => medoid_costs(&norm, per),
+        };
+        let k = crate::phr::argmin_first(&costs);
+        Ok(&seqs[k * per..(k + 1) * per])
     }
 
     /// Σ G of one raw policy sample (H, A), predicted from `plan_state`: what the switch and
@@ -233,6 +265,24 @@ impl<C: TaskCost> IpsoController<C> {
     }
 }
 
+/// For each of the sequences `seqs` (N, `per`): its summed L2 distance to all the others.
+pub fn medoid_costs(seqs: &[f32], per: usize) -> Vec<f64> {
+    let rows: Vec<&[f32]> = seqs.chunks_exact(per).collect();
+    rows.iter()
+        .map(|x| {
+            rows.iter()
+                .map(|y| {
+                    x.iter()
+                        .zip(*y)
+                        .map(|(a, b)| ((a - b) as f64).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .sum()
+        })
+        .collect()
+}
+
 impl<C: TaskCost> Controller for IpsoController<C> {
     fn name(&self) -> &str {
         match self.objective {
@@ -256,7 +306,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         }
         let n = self.cfg.policy_samples.max(1);
         let seqs = p.sample(ctx.obs_history, n, ctx.rng)?;
-        let first = &seqs[..p.horizon() * p.action_dim()];
+        let first = self.pick_sample(ctx.obs_history, &seqs, ctx.rng)?;
         if self.sample_violations(ctx.plan_state, first) <= self.cfg.threshold {
             self.last_plan = None;
             return Ok(Decision {
@@ -283,6 +333,19 @@ impl<C: TaskCost> Controller for IpsoController<C> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_medoid_is_the_sample_nearest_the_others() {
+        // Three 1-D "sequences" of two values: 0, 1 and 10 (both values alike). Summed
+        // distances: 0 → 1 + 10, 1 → 1 + 9, 10 → 10 + 9 (each times √2).
+        let seqs = [0.0f32, 0.0, 1.0, 1.0, 10.0, 10.0];
+        let c = medoid_costs(&seqs, 2);
+        let r2 = 2f64.sqrt();
+        for (got, want) in c.iter().zip([11.0 * r2, 10.0 * r2, 19.0 * r2]) {
+            assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+        }
+        assert_eq!(crate::phr::argmin_first(&c), 1);
+    }
 
     #[test]
     fn a_shifted_plan_starts_with_its_tail_and_repeats_the_last_action() {
