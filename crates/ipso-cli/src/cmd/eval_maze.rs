@@ -80,7 +80,7 @@ pub fn controller(
             max_step: MazeParams::default().max_step,
         },
         obstacles: ObstacleSet::from_cells(obstacles.iter().copied()),
-        agent_radius: MazeParams::default().agent_radius,
+        agent_radius: MazeParams::default().agent_radius + settings.safety,
         margin: settings.margin,
         extent: [layout.rows() as f64, layout.cols() as f64],
     };
@@ -278,4 +278,38 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         out.display()
     );
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipso_steer::controller::Context;
+    use rand::SeedableRng;
+
+    #[test]
+    fn safety_grows_the_obstacle_the_planners_see() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/maze");
+        let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir)).unwrap());
+        let layout = MazeLayout::large();
+        // Along row 1 from (1, 1) to the goal (1, 4): the free cell (2, 2) lies beside the
+        // route, half a cell from it, so only an obstacle grown by more than that is in the way.
+        let o = [1.0f32, 1.0, 1.0, 4.0, 1.0, 1.0, 1.0, 4.0];
+        let planned = |safety: f64| {
+            let settings = MethodSettings {
+                safety,
+                ..MethodSettings::maze()
+            };
+            let mut c = controller("ipso", &policy, &layout, &[(2, 2)], &settings).unwrap();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+            c.decide(Context {
+                obs_history: &o,
+                plan_state: &[1.0, 1.0],
+                rng: &mut rng,
+            })
+            .unwrap()
+            .planned
+        };
+        assert!(!planned(0.0), "the true obstacle is beside the route");
+        assert!(planned(0.7), "grown by 0.7 cells it covers the route");
+    }
 }

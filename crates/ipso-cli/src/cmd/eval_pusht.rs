@@ -156,7 +156,13 @@ fn pusht_controller(
     let params = PushTParams::default();
     let cost = PushTObstacleCost {
         dynamics: model.clone(),
-        obstacles: obstacles.to_vec(),
+        obstacles: obstacles
+            .iter()
+            .map(|o| Obstacle {
+                radius: o.radius + s.safety,
+                ..*o
+            })
+            .collect(),
         agent_radius: params.agent_radius,
         margin: s.margin,
     };

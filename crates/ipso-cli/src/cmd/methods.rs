@@ -17,6 +17,12 @@ pub struct MethodSettings {
     /// Margin of the smooth obstacle penalty shared by the planners (task units: maze cells,
     /// PushT pixels).
     pub margin: f64,
+    /// Extra clearance the planners' G demands (task units): the obstacle as IPSO, PHR and the
+    /// planner see it is grown by this much, a buffer against the planning model's error
+    /// (maze: added to the agent radius; PushT: to the obstacle's radius). 0 (default): off,
+    /// G is the true obstacle. Not written when 0, so earlier runs still resume.
+    #[serde(skip_serializing_if = "is_zero_f64")]
+    pub safety: f64,
     /// Policy samples PHR ranks.
     pub phr_samples: usize,
     /// IPSO and the planner baseline.
@@ -45,6 +51,7 @@ impl MethodSettings {
     pub fn maze() -> Self {
         Self {
             margin: 0.3,
+            safety: 0.0,
             phr_samples: 10,
             ipso: IpsoConfig::default(),
             guided: GuidedConfig::default(),
@@ -55,6 +62,7 @@ impl MethodSettings {
     pub fn pusht() -> Self {
         Self {
             margin: 10.0,
+            safety: 0.0,
             phr_samples: 10,
             ipso: IpsoConfig::pusht(),
             guided: GuidedConfig {
@@ -72,6 +80,11 @@ impl MethodSettings {
             Task::PushT => Self::pusht(),
         }
     }
+}
+
+/// True for an option that is off (0.0), left out of written settings.
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// Lay the keys of `over` onto `base`, table by table.
@@ -163,6 +176,9 @@ impl MethodSettings {
         if !(self.margin.is_finite() && self.margin >= 0.0) {
             bail!("margin: must be finite and >= 0");
         }
+        if !(self.safety.is_finite() && self.safety >= 0.0) {
+            bail!("safety: must be finite and >= 0");
+        }
         if self.phr_samples == 0 {
             bail!("phr_samples: must be >= 1");
         }
@@ -182,7 +198,7 @@ mod tests {
         let good = dir.join("good.toml");
         std::fs::write(
             &good,
-            "phr_samples = 4\n[ipso]\nw_align = 20.0\n[ipso.cem]\niterations = 3\nlocal_std = 0.02\n",
+            "phr_samples = 4\nsafety = 5.0\n[ipso]\nw_align = 20.0\nsample_pick = \"medoid\"\n[ipso.cem]\niterations = 3\nlocal_std = 0.02\n",
         )
         .unwrap();
         let args = MethodArgs {
@@ -194,7 +210,8 @@ mod tests {
             ..Default::default()
         };
         let m = args.resolve(Task::Maze).unwrap();
-        assert_eq!(m.phr_samples, 4);
+        assert_eq!((m.phr_samples, m.safety), (4, 5.0));
+        assert_eq!(m.ipso.sample_pick, ipso_steer::ipso::SamplePick::Medoid);
         assert_eq!(m.ipso.w_align, 20.0);
         assert_eq!((m.ipso.cem.iterations, m.ipso.cem.local_std), (3, 0.02));
         assert_eq!(m.ipso.cem.population, 256, "unset keys keep their defaults");
@@ -219,6 +236,8 @@ mod tests {
             ("[ipso.cem]\nlocal_std = -0.1\n", "cem.local_std"),
             ("[ipso.alignment]\nnoise_level = 2.0\n", "noise_level"),
             ("[ipso]\nproject_level = 1.5\n", "ipso.project_level"),
+            ("safety = -1.0\n", "safety"),
+            ("[ipso]\nsample_pick = \"best\"\n", "sample_pick"),
             (
                 "[ipso]\nproject_plan_level = -0.1\n",
                 "ipso.project_plan_level",
@@ -245,5 +264,20 @@ mod tests {
         .resolve(Task::Maze)
         .unwrap_err();
         assert!(format!("{err:#}").contains("noise_level"), "{err:#}");
+    }
+
+    #[test]
+    fn options_left_off_are_not_written() {
+        // Records of runs made before `safety` and `sample_pick` existed must still match.
+        let text = toml::to_string(&MethodSettings::pusht()).unwrap();
+        assert!(
+            !text.contains("safety") && !text.contains("sample_pick"),
+            "{text}"
+        );
+        let on = MethodSettings {
+            safety: 5.0,
+            ..MethodSettings::pusht()
+        };
+        assert!(toml::to_string(&on).unwrap().contains("safety = 5.0"));
     }
 }

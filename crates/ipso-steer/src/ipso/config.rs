@@ -31,6 +31,16 @@ pub struct IpsoConfig {
     pub noise_std: f64,
     /// Policy samples added to the proposals.
     pub policy_samples: usize,
+    /// Perturbed copies of each policy sample added to the proposals: the sample with a
+    /// smooth random-walk offset from its first executed step on (`variant_std` per step, raw
+    /// units), so CEM can start from detours that keep the policy's intent. 0 (default): off.
+    /// Not written when off.
+    #[serde(skip_serializing_if = "crate::is_zero")]
+    pub policy_variants: usize,
+    /// Per-step spread of the random walk of `policy_variants` (raw units). Not written when
+    /// `policy_variants` is off.
+    #[serde(skip_serializing_if = "crate::is_zero_f64")]
+    pub variant_std: f64,
     /// Policy samples asked for other targets (the task's redirected observations, e.g. the
     /// maze goal moved around the agent) added to the proposals: plausible sequences that take
     /// other routes. 0 (default): off, the proposals of the reference method. Not written
@@ -112,6 +122,8 @@ impl Default for IpsoConfig {
             noise_rounds: 3,
             noise_std: 0.03,
             policy_samples: 8,
+            policy_variants: 0,
+            variant_std: 0.0,
             redirected_samples: 0,
             redirect_distances: default_redirect(),
             warm_start: false,
@@ -177,6 +189,13 @@ impl IpsoConfig {
                 && (self.redirected_samples == 0 || !self.redirect_distances.is_empty()),
             "ipso.redirect_distances",
             "need finite distances > 0 (at least one when redirected_samples > 0)",
+        )?;
+        check(
+            self.variant_std.is_finite()
+                && self.variant_std >= 0.0
+                && (self.policy_variants == 0 || self.variant_std > 0.0),
+            "ipso.variant_std",
+            "must be finite and >= 0, and > 0 when policy_variants > 0",
         )?;
         check(
             self.commit_replans == 0 || self.redirected_samples > 0,

@@ -187,6 +187,17 @@ impl<C: TaskCost> IpsoController<C> {
         let mut redirected = (0, Vec::new());
         if self.objective == Objective::Ipso {
             seeds.extend(policy_seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
+            for seq in policy_seqs.chunks_exact(h * a) {
+                for _ in 0..self.cfg.policy_variants {
+                    seeds.push(random_walk_variant(
+                        seq,
+                        a,
+                        from,
+                        self.cfg.variant_std,
+                        ctx.rng,
+                    ));
+                }
+            }
             seeds.extend(self.warm_plan());
             if self.cfg.redirected_samples > 0 {
                 let obs = self.cost.redirected_observations(
@@ -263,6 +274,37 @@ impl<C: TaskCost> IpsoController<C> {
         p.unnormalize_actions(&mut best);
         Ok((best, chosen))
     }
+}
+
+/// `seq` (H, `a`) raw, with a smooth random-walk offset added from step `from` on: Gaussian
+/// increments of spread `std` per step and value, summed over time, then a 3-tap moving
+/// average (the steps before `from`, in the past, are kept).
+pub fn random_walk_variant(
+    seq: &[f32],
+    a: usize,
+    from: usize,
+    std: f64,
+    rng: &mut impl rand::Rng,
+) -> Vec<f32> {
+    use rand_distr::StandardNormal;
+    let h = seq.len() / a.max(1);
+    let mut walk = vec![0.0f64; h * a];
+    for t in from..h {
+        for d in 0..a {
+            let prev = if t > from { walk[(t - 1) * a + d] } else { 0.0 };
+            walk[t * a + d] = prev + std * rng.sample::<f64, _>(StandardNormal);
+        }
+    }
+    let mut out = seq.to_vec();
+    for t in from..h {
+        for d in 0..a {
+            let at = |k: usize| walk[k * a + d];
+            let lo = t.saturating_sub(1).max(from);
+            let hi = (t + 1).min(h - 1);
+            out[t * a + d] += ((at(lo) + at(t) + at(hi)) / 3.0) as f32;
+        }
+    }
+    out
 }
 
 /// For each of the sequences `seqs` (N, `per`): its summed L2 distance to all the others.
@@ -345,6 +387,24 @@ mod tests {
             assert!((got - want).abs() < 1e-9, "{got} vs {want}");
         }
         assert_eq!(crate::phr::argmin_first(&c), 1);
+    }
+
+    #[test]
+    fn a_variant_keeps_the_past_and_drifts_more_later() {
+        use rand::SeedableRng;
+        let seq = vec![1.0f32; 16 * 2];
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let (mut early, mut late) = (0.0f64, 0.0f64);
+        for _ in 0..200 {
+            let v = random_walk_variant(&seq, 2, 1, 1.0, &mut rng);
+            assert_eq!(v[..2], [1.0, 1.0], "the past step is kept");
+            early += ((v[2] - 1.0) as f64).powi(2);
+            late += ((v[30] - 1.0) as f64).powi(2);
+        }
+        // A random walk's spread grows with time: about 1 after one step, √15 after fifteen
+        // (the smoothing shrinks both a little).
+        let (early, late) = ((early / 200.0).sqrt(), (late / 200.0).sqrt());
+        assert!(early < 1.2 && late > 2.5, "early {early}, late {late}");
     }
 
     #[test]
