@@ -19,7 +19,8 @@ pub struct MethodSettings {
     pub margin: f64,
     /// Extra clearance the planners' G demands (task units): the obstacle as IPSO, PHR and the
     /// planner see it is grown by this much, a buffer against the planning model's error
-    /// (maze: added to the agent radius; PushT: to the obstacle's radius). 0 (default): off,
+    /// (maze: added to the agent radius of G's contact test; PushT: to the obstacle's radius,
+    /// for G and the margin term). 0 (default): off,
     /// G is the true obstacle. Not written when 0, so earlier runs still resume.
     #[serde(skip_serializing_if = "is_zero_f64")]
     pub safety: f64,
@@ -237,6 +238,7 @@ mod tests {
             ("[ipso.alignment]\nnoise_level = 2.0\n", "noise_level"),
             ("[ipso]\nproject_level = 1.5\n", "ipso.project_level"),
             ("safety = -1.0\n", "safety"),
+            ("[ipso]\npolicy_variants = 4\n", "ipso.variant_std"),
             ("[ipso]\nsample_pick = \"best\"\n", "sample_pick"),
             (
                 "[ipso]\nproject_plan_level = -0.1\n",

@@ -1,0 +1,89 @@
+//! What IPSO does with the policy's own samples besides checking them: picking the one a
+//! replan executes (the medoid of the draws, [`medoid_costs`]) and perturbed copies that join
+//! the planner's proposals ([`random_walk_variant`]).
+
+/// `seq` (H, `a`) raw, with a smooth random-walk offset added from step `from` on: Gaussian
+/// increments of spread `std` per step and value, summed over time, then a 3-tap moving
+/// average (the steps before `from`, in the past, are kept).
+pub fn random_walk_variant(
+    seq: &[f32],
+    a: usize,
+    from: usize,
+    std: f64,
+    rng: &mut impl rand::Rng,
+) -> Vec<f32> {
+    use rand_distr::StandardNormal;
+    let h = seq.len() / a.max(1);
+    let mut walk = vec![0.0f64; h * a];
+    for t in from..h {
+        for d in 0..a {
+            let prev = if t > from { walk[(t - 1) * a + d] } else { 0.0 };
+            walk[t * a + d] = prev + std * rng.sample::<f64, _>(StandardNormal);
+        }
+    }
+    let mut out = seq.to_vec();
+    for t in from..h {
+        for d in 0..a {
+            let at = |k: usize| walk[k * a + d];
+            let lo = t.saturating_sub(1).max(from);
+            let hi = (t + 1).min(h - 1);
+            out[t * a + d] += ((at(lo) + at(t) + at(hi)) / 3.0) as f32;
+        }
+    }
+    out
+}
+
+/// For each of the sequences `seqs` (N, `per`): its summed L2 distance to all the others.
+pub fn medoid_costs(seqs: &[f32], per: usize) -> Vec<f64> {
+    let rows: Vec<&[f32]> = seqs.chunks_exact(per).collect();
+    rows.iter()
+        .map(|x| {
+            rows.iter()
+                .map(|y| {
+                    x.iter()
+                        .zip(*y)
+                        .map(|(a, b)| ((a - b) as f64).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .sum()
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn the_medoid_is_the_sample_nearest_the_others() {
+        // Three 1-D "sequences" of two values: 0, 1 and 10 (both values alike). Summed
+        // distances: 0 → 1 + 10, 1 → 1 + 9, 10 → 10 + 9 (each times √2).
+        let seqs = [0.0f32, 0.0, 1.0, 1.0, 10.0, 10.0];
+        let c = medoid_costs(&seqs, 2);
+        let r2 = 2f64.sqrt();
+        for (got, want) in c.iter().zip([11.0 * r2, 10.0 * r2, 19.0 * r2]) {
+            assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+        }
+        assert_eq!(crate::phr::argmin_first(&c), 1);
+    }
+
+    #[test]
+    fn a_variant_keeps_the_past_and_drifts_more_later() {
+        let seq = vec![1.0f32; 16 * 2];
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let (mut early, mut late) = (0.0f64, 0.0f64);
+        for _ in 0..200 {
+            let v = random_walk_variant(&seq, 2, 1, 1.0, &mut rng);
+            assert_eq!(v[..2], [1.0, 1.0], "the past step is kept");
+            early += ((v[2] - 1.0) as f64).powi(2);
+            late += ((v[30] - 1.0) as f64).powi(2);
+        }
+        // A random walk's spread grows with time: about 1 after one step, √15 after fifteen
+        // (the smoothing shrinks both a little).
+        let (early, late) = ((early / 200.0).sqrt(), (late / 200.0).sqrt());
+        assert!(early < 1.2 && late > 2.5, "early {early}, late {late}");
+    }
+}
