@@ -99,19 +99,28 @@ pub fn radial_proposals(
                 for x in seq.iter_mut() {
                     *x += noise * rng.sample::<f64, _>(StandardNormal);
                 }
-                let prev = seq.clone();
-                for t in 0..horizon {
-                    for d in 0..2 {
-                        let at = |k: usize| prev[k * 2 + d];
-                        let lo = t.saturating_sub(1);
-                        let hi = (t + 1).min(horizon - 1);
-                        seq[t * 2 + d] = (at(lo) + at(t) + at(hi)) / 3.0;
-                    }
-                }
+                seq = moving_average3(&seq, 2, 0);
             }
             seq.into_iter().map(|x| x as f32).collect()
         })
         .collect()
+}
+
+/// The 3-tap moving average along time of `x`, laid out as steps of `width` values, from step
+/// `from` on: each step becomes the mean of itself and its neighbours, an end step counting
+/// itself for the missing one. Steps before `from` are copied and not averaged in.
+pub(crate) fn moving_average3(x: &[f64], width: usize, from: usize) -> Vec<f64> {
+    let h = x.len() / width.max(1);
+    let mut out = x.to_vec();
+    for t in from..h {
+        let lo = t.saturating_sub(1).max(from);
+        let hi = (t + 1).min(h - 1);
+        for d in 0..width {
+            let at = |k: usize| x[k * width + d];
+            out[t * width + d] = (at(lo) + at(t) + at(hi)) / 3.0;
+        }
+    }
+    out
 }
 
 impl crate::cost::TaskCost for MazeObstacleCost {
@@ -279,6 +288,18 @@ mod tests {
         // Within half a cell of (3, 2): reached, nothing kept.
         assert!(c.keep_target(&now, &[2.6, 2.1], &redirected).is_none());
         assert!(c.keep_target(&now, &[2.4, 2.0], &redirected).is_some());
+    }
+
+    #[test]
+    fn the_moving_average_repeats_the_ends_and_skips_the_past() {
+        // One value per step: 0, 3, 6, 9. From step 0: (0+0+3)/3, (0+3+6)/3, (3+6+9)/3,
+        // (6+9+9)/3. From step 2 the first two are copied and step 1 is not averaged in.
+        let x = [0.0, 3.0, 6.0, 9.0];
+        assert_eq!(moving_average3(&x, 1, 0), [1.0, 3.0, 6.0, 8.0]);
+        assert_eq!(moving_average3(&x, 1, 2), [0.0, 3.0, 7.0, 8.0]);
+        // Two values per step are averaged separately.
+        let y = [0.0, 1.0, 3.0, 1.0, 6.0, 1.0];
+        assert_eq!(moving_average3(&y, 2, 0), [1.0, 1.0, 3.0, 1.0, 5.0, 1.0]);
     }
 
     #[test]

@@ -21,14 +21,10 @@ pub fn random_walk_variant(
             walk[t * a + d] = prev + std * rng.sample::<f64, _>(StandardNormal);
         }
     }
+    let smooth = crate::maze::moving_average3(&walk, a, from);
     let mut out = seq.to_vec();
-    for t in from..h {
-        for d in 0..a {
-            let at = |k: usize| walk[k * a + d];
-            let lo = t.saturating_sub(1).max(from);
-            let hi = (t + 1).min(h - 1);
-            out[t * a + d] += ((at(lo) + at(t) + at(hi)) / 3.0) as f32;
-        }
+    for i in from * a..h * a {
+        out[i] += smooth[i] as f32;
     }
     out
 }
