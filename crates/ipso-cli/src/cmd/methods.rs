@@ -199,7 +199,7 @@ mod tests {
         let good = dir.join("good.toml");
         std::fs::write(
             &good,
-            "phr_samples = 4\nsafety = 5.0\n[ipso]\nw_align = 20.0\nsample_pick = \"medoid\"\n[ipso.cem]\niterations = 3\nlocal_std = 0.02\n",
+            "phr_samples = 4\nsafety = 5.0\n[ipso]\nw_align = 20.0\nsample_pick = \"medoid\"\nfree_draws = true\nswitch_steps = 6\n[ipso.cem]\niterations = 3\nlocal_std = 0.02\n",
         )
         .unwrap();
         let args = MethodArgs {
@@ -213,6 +213,7 @@ mod tests {
         let m = args.resolve(Task::Maze).unwrap();
         assert_eq!((m.phr_samples, m.safety), (4, 5.0));
         assert_eq!(m.ipso.sample_pick, ipso_steer::ipso::SamplePick::Medoid);
+        assert_eq!((m.ipso.free_draws, m.ipso.switch_steps), (true, 6));
         assert_eq!(m.ipso.w_align, 20.0);
         assert_eq!((m.ipso.cem.iterations, m.ipso.cem.local_std), (3, 0.02));
         assert_eq!(m.ipso.cem.population, 256, "unset keys keep their defaults");
@@ -270,12 +271,11 @@ mod tests {
 
     #[test]
     fn options_left_off_are_not_written() {
-        // Records of runs made before `safety` and `sample_pick` existed must still match.
+        // Records of runs made before these options existed must still match.
         let text = toml::to_string(&MethodSettings::pusht()).unwrap();
-        assert!(
-            !text.contains("safety") && !text.contains("sample_pick"),
-            "{text}"
-        );
+        for key in ["safety", "sample_pick", "free_draws", "switch_steps"] {
+            assert!(!text.contains(key), "{key} in {text}");
+        }
         let on = MethodSettings {
             safety: 5.0,
             ..MethodSettings::pusht()

@@ -67,6 +67,19 @@ pub struct IpsoConfig {
     /// itself finds most typical. Not written when `first`.
     #[serde(skip_serializing_if = "SamplePick::is_first")]
     pub sample_pick: SamplePick,
+    /// When the checked draw is predicted to violate, execute the first of the other policy
+    /// draws predicted free (as PHR would, but only among free ones), and plan only when none
+    /// is: the policy keeps control wherever one of its own draws avoids the obstacle. false
+    /// (default): off, the reference method plans whenever the checked draw violates. Not
+    /// written when off.
+    #[serde(skip_serializing_if = "crate::is_false")]
+    pub free_draws: bool,
+    /// The switch (and `free_draws`) counts predicted violations only within the first this
+    /// many executed steps of a draw, leaving a violation further ahead to the next replan,
+    /// when the policy may already turn away from it. 0 (default): the whole horizon. Not
+    /// written when 0.
+    #[serde(skip_serializing_if = "crate::is_zero")]
+    pub switch_steps: usize,
     /// Pull the radial proposals towards the policy before scoring them: noise each to this
     /// level (a fraction of the training steps) and denoise it with the policy
     /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
@@ -129,6 +142,8 @@ impl Default for IpsoConfig {
             warm_start: false,
             commit_replans: 0,
             sample_pick: SamplePick::First,
+            free_draws: false,
+            switch_steps: 0,
             project_level: 0.0,
             project_plan_level: 0.0,
         }

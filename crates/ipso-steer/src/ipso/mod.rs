@@ -165,6 +165,23 @@ impl<C: TaskCost> IpsoController<C> {
             .violations
     }
 
+    /// Σ G of raw policy draws (N, H, A) for the switch: over the whole horizon, or over
+    /// their first `switch_steps` executed steps.
+    fn switch_violations(&self, plan_state: &[f64], seqs: &[f32]) -> Vec<f64> {
+        let p = &self.policy;
+        let (h, a, from) = (p.horizon(), p.action_dim(), p.meta.obs_steps - 1);
+        let k = match self.cfg.switch_steps {
+            0 => h,
+            s => (from + s).min(h),
+        };
+        let cut: Vec<f32> = seqs
+            .chunks_exact(h * a)
+            .flat_map(|s| s[..k * a].iter().copied())
+            .collect();
+        let costs = self.cost.evaluate(plan_state, &cut, k, from);
+        costs.iter().map(|c| c.violations).collect()
+    }
+
     /// CEM's plan (raw), and the redirected observation history whose sample it is, if any.
     fn plan(
         &self,
@@ -302,11 +319,22 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let n = self.cfg.policy_samples.max(1);
         let seqs = p.sample(ctx.obs_history, n, ctx.rng)?;
         let first = self.pick_sample(ctx.obs_history, &seqs, ctx.rng)?;
-        if self.sample_violations(ctx.plan_state, first) <= self.cfg.threshold {
+        let free = if self.switch_violations(ctx.plan_state, first)[0] <= self.cfg.threshold {
+            Some(first)
+        } else if self.cfg.free_draws {
+            let per = p.horizon() * p.action_dim();
+            let g = self.switch_violations(ctx.plan_state, &seqs);
+            g.iter()
+                .position(|&v| v <= self.cfg.threshold)
+                .map(|k| &seqs[k * per..(k + 1) * per])
+        } else {
+            None
+        };
+        if let Some(seq) = free {
             self.last_plan = None;
             return Ok(Decision {
-                actions: executed_slice(&p, first).to_vec(),
-                samples: vec![first.to_vec()],
+                actions: executed_slice(&p, seq).to_vec(),
+                samples: vec![seq.to_vec()],
                 planned: false,
             });
         }
