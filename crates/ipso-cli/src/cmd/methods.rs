@@ -132,6 +132,13 @@ pub struct MethodArgs {
     /// target; 0: off).
     #[arg(long)]
     pub commit_replans: Option<usize>,
+    /// Override IPSO's `policy_variants` (random-walk copies of each policy sample join the
+    /// proposals; 0: off).
+    #[arg(long)]
+    pub policy_variants: Option<usize>,
+    /// Override IPSO's `variant_std` (per-step spread of those copies, raw units).
+    #[arg(long)]
+    pub variant_std: Option<f64>,
 }
 
 impl MethodArgs {
@@ -165,6 +172,12 @@ impl MethodArgs {
         }
         if let Some(n) = self.commit_replans {
             m.ipso.commit_replans = n;
+        }
+        if let Some(n) = self.policy_variants {
+            m.ipso.policy_variants = n;
+        }
+        if let Some(v) = self.variant_std {
+            m.ipso.variant_std = v;
         }
         m.validate()?;
         Ok(m)
