@@ -1,0 +1,86 @@
+//! Where does IPSO spend a PushT trial? Runs IPSO (simulator oracle as its model) on one trial
+//! with a sampled obstacle and prints one line per controller call: the step, whether it
+//! planned, the agent and block (position, angle), the coverage, and the agent's and the
+//! block's clearance to the obstacle — enough to see a trial stall or circle.
+//!
+//! `cargo run --release -p ipso-eval --example pusht_trace -- TRIAL [SEED] [POLICY_DIR]
+//! [VARIANTS] [VARIANT_STD]` (defaults: seed 5, `models/pusht`, no policy-sample variants).
+
+use ipso_dynamics::pusht::oracle::OracleDynamics;
+use ipso_envs::pusht::coverage::coverage;
+use ipso_envs::pusht::obstacle::t_signed_distance;
+use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
+use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial};
+use ipso_policy::DiffusionPolicy;
+use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
+use ipso_steer::pusht::PushTObstacleCost;
+use std::sync::Arc;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let index: usize = args
+        .get(1)
+        .ok_or("usage: pusht_trace TRIAL [SEED] [POLICY_DIR] [VARIANTS] [VARIANT_STD]")?
+        .parse()?;
+    let seed: u64 = args.get(2).map_or(Ok(5), |s| s.parse())?;
+    let dir = args.get(3).map_or("models/pusht", String::as_str);
+    let mut cfg = IpsoConfig::pusht();
+    cfg.policy_variants = args.get(4).map_or(Ok(0), |s| s.parse())?;
+    cfg.variant_std = args.get(5).map_or(Ok(0.0), |s| s.parse())?;
+    let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir))?);
+    let params = PushTParams::default();
+    let trials = make_pusht_trials(
+        index + 1,
+        seed,
+        EnvSeeds::Random,
+        Some(&ObstacleSampler::default()),
+    )?;
+    let trial = trials[index];
+    let obstacle = trial.obstacle.ok_or("the trial has no obstacle")?;
+    let cost = PushTObstacleCost {
+        dynamics: OracleDynamics::default(),
+        obstacles: vec![obstacle],
+        agent_radius: params.agent_radius,
+        margin: 10.0,
+    };
+    let mut ctrl = IpsoController::new(policy.clone(), cost, cfg, Objective::Ipso)?;
+    let mut env = PushT::new(params.clone());
+    let goal = env.goal();
+    let opts = PushTRunOptions {
+        obs_steps: policy.meta.obs_steps,
+        seed,
+        keep_scenes: true,
+    };
+    let (rec, trace) = run_pusht_trial(&mut env, &trial, &mut ctrl, &opts)?;
+    println!(
+        "trial {index} of seed {seed}: obstacle at ({:.0}, {:.0}) r {:.0}; goal ({:.0}, {:.0}, {:.2})",
+        obstacle.center[0], obstacle.center[1], obstacle.radius, goal.x, goal.y, goal.angle
+    );
+    println!("step planned agent(x, y) block(x, y, angle) coverage clearance(agent, block)");
+    let every = policy.meta.action_steps;
+    for (k, call) in trace.replans.iter().enumerate() {
+        let Some(s) = trace.scenes.get(k * every) else {
+            break;
+        };
+        let agent_gap = obstacle.signed_distance(s.agent) - params.agent_radius;
+        let block_gap = t_signed_distance(obstacle.center, &s.block) - obstacle.radius;
+        println!(
+            "{:4} {} ({:5.1}, {:5.1}) ({:5.1}, {:5.1}, {:5.2}) {:.3} ({:6.1}, {:6.1})",
+            k * every,
+            if call.planned { "P" } else { "." },
+            s.agent[0],
+            s.agent[1],
+            s.block.x,
+            s.block.y,
+            s.block.angle,
+            coverage(&s.block, &goal),
+            agent_gap,
+            block_gap
+        );
+    }
+    println!(
+        "success {} reason {:?} steps {} planned {} max coverage {:.3}",
+        rec.success, rec.reason, rec.steps, rec.planner_calls, rec.max_coverage
+    );
+    Ok(())
+}
