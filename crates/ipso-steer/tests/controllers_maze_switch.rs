@@ -1,7 +1,8 @@
 //! IPSO's switch options on the shipped maze policy: `free_draws` executes the first policy
-//! draw predicted free when the checked one violates, and `switch_steps` leaves a violation
-//! beyond the first executed steps to the next replan. The draws are reproduced from the
-//! same seed and checked against G computed here.
+//! draw predicted free when the checked one violates, `switch_steps` leaves a violation
+//! beyond the first executed steps to the next replan, and `lazy_draws` draws the planner's
+//! samples only when the first one violates. The draws are reproduced from the same seed and
+//! checked against G computed here.
 
 mod common;
 
@@ -136,4 +137,42 @@ fn switch_steps_leaves_a_violation_further_ahead_to_the_next_replan() {
     }
     println!("{checked} situations with a violation at step 3 or later");
     assert!(checked >= 4, "{checked}");
+}
+
+#[test]
+fn lazy_draws_checks_one_draw_and_draws_the_rest_only_to_plan() {
+    use ipso_steer::ipso::{IpsoController, Objective, SamplePick};
+    let p = policy();
+    let lazy = IpsoConfig {
+        lazy_draws: true,
+        ..IpsoConfig::default()
+    };
+    let (agent, goal, ahead) = CASES[0];
+    let o = obs(agent, goal);
+    let state = [agent[0] as f64, agent[1] as f64];
+    for (cells, plans) in [(vec![], false), (vec![ahead], true)] {
+        let c = cost(&cells);
+        let seed = 11;
+        let d = ipso_decide(&p, &c, &lazy, &o, state, seed);
+        assert_eq!(d.planned, plans, "obstacle {cells:?}");
+        // The checked draw is the one a generator seeded alike gives first, alone.
+        let one = p
+            .sample(&o, 1, &mut ChaCha8Rng::seed_from_u64(seed))
+            .unwrap();
+        assert_eq!(d.samples[0], one);
+        let g = c.evaluate(&state, &one, p.horizon(), 1)[0].violations;
+        assert_eq!(g > 0.0, plans, "G of the checked draw {g}");
+    }
+    let err = IpsoController::new(
+        p.clone(),
+        cost(&[]),
+        IpsoConfig {
+            sample_pick: SamplePick::Medoid,
+            ..lazy
+        },
+        Objective::Ipso,
+    )
+    .map(|_| ())
+    .unwrap_err();
+    assert!(err.contains("ipso.lazy_draws"), "{err}");
 }

@@ -74,6 +74,13 @@ pub struct IpsoConfig {
     /// written when off.
     #[serde(skip_serializing_if = "crate::is_false")]
     pub free_draws: bool,
+    /// Draw one policy sample per replan, and the other `policy_samples − 1` (which serve CEM
+    /// and `free_draws`) only when that one is predicted to violate: the same method for a
+    /// fraction of the policy time of the calls that do not plan, but other draws than the
+    /// default's, so results differ. Needs `sample_pick = "first"`. false (default): all
+    /// draws at every replan. Not written when off.
+    #[serde(skip_serializing_if = "crate::is_false")]
+    pub lazy_draws: bool,
     /// The switch (and `free_draws`) counts predicted violations only within the first this
     /// many executed steps of a draw, leaving a violation further ahead to the next replan,
     /// when the policy may already turn away from it. 0 (default): the whole horizon. Not
@@ -143,6 +150,7 @@ impl Default for IpsoConfig {
             commit_replans: 0,
             sample_pick: SamplePick::First,
             free_draws: false,
+            lazy_draws: false,
             switch_steps: 0,
             project_level: 0.0,
             project_plan_level: 0.0,
@@ -216,6 +224,11 @@ impl IpsoConfig {
             self.commit_replans == 0 || self.redirected_samples > 0,
             "ipso.commit_replans",
             "follows the target of a redirected sample: needs redirected_samples > 0 (or use 0)",
+        )?;
+        check(
+            !self.lazy_draws || self.sample_pick == SamplePick::First,
+            "ipso.lazy_draws",
+            "draws one sample first, so it needs sample_pick = \"first\" (or use false)",
         )?;
         let level = |v: f64| (0.0..=1.0).contains(&v);
         check(

@@ -317,10 +317,15 @@ impl<C: TaskCost> Controller for IpsoController<C> {
             return Ok(d);
         }
         let n = self.cfg.policy_samples.max(1);
-        let seqs = p.sample(ctx.obs_history, n, ctx.rng)?;
-        let first = self.pick_sample(ctx.obs_history, &seqs, ctx.rng)?;
-        let free = if self.switch_violations(ctx.plan_state, first)[0] <= self.cfg.threshold {
-            Some(first)
+        let lazy = self.cfg.lazy_draws && n > 1;
+        let mut seqs = p.sample(ctx.obs_history, if lazy { 1 } else { n }, ctx.rng)?;
+        let first = self.pick_sample(ctx.obs_history, &seqs, ctx.rng)?.to_vec();
+        let violates = self.switch_violations(ctx.plan_state, &first)[0] > self.cfg.threshold;
+        if violates && lazy {
+            seqs.extend(p.sample(ctx.obs_history, n - 1, ctx.rng)?);
+        }
+        let free = if !violates {
+            Some(first.as_slice())
         } else if self.cfg.free_draws {
             let per = p.horizon() * p.action_dim();
             let g = self.switch_violations(ctx.plan_state, &seqs);
@@ -347,7 +352,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         }
         Ok(Decision {
             actions: executed_slice(&p, &best).to_vec(),
-            samples: vec![first.to_vec(), best],
+            samples: vec![first, best],
             planned: true,
         })
     }
