@@ -286,7 +286,13 @@ mod tests {
     fn options_left_off_are_not_written() {
         // Records of runs made before these options existed must still match.
         let text = toml::to_string(&MethodSettings::pusht()).unwrap();
-        for key in ["safety", "sample_pick", "free_draws", "switch_steps", "lazy_draws"] {
+        for key in [
+            "safety",
+            "sample_pick",
+            "free_draws",
+            "switch_steps",
+            "lazy_draws",
+        ] {
             assert!(!text.contains(key), "{key} in {text}");
         }
         let on = MethodSettings {
