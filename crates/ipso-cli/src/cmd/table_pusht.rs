@@ -40,79 +40,66 @@ pub struct TablePushTArgs {
     pub settings: MethodArgs,
 }
 
-/// A column: (name, method, planning model, obstacles, the paper's successes out of 60,
-/// whether IPSO gets the policy-sample variants).
-type Column = (
-    &'static str,
-    &'static str,
-    &'static str,
-    &'static str,
-    Option<usize>,
-    bool,
-);
+/// A column of the table.
+struct Column {
+    /// Header.
+    name: &'static str,
+    /// `--method`.
+    method: &'static str,
+    /// Planning model (`--model`).
+    model: &'static str,
+    /// `--obstacles`.
+    obstacles: &'static str,
+    /// The reference paper's successes out of 60.
+    paper: Option<usize>,
+    /// Whether IPSO gets the policy-sample variants ([`column_settings`]).
+    variants: bool,
+}
+
+/// A column with an obstacle sampled by the protocol, with the given planning model.
+const fn with_obstacle(
+    name: &'static str,
+    method: &'static str,
+    model: &'static str,
+    paper: Option<usize>,
+    variants: bool,
+) -> Column {
+    Column {
+        name,
+        method,
+        model,
+        obstacles: "sampled",
+        paper,
+        variants,
+    }
+}
 
 /// The table's columns, left to right.
 const COLUMNS: [Column; 11] = [
-    ("Policy", "policy", "full", "sampled", Some(13), false),
-    ("Planner", "planner", "full", "sampled", Some(0), false),
-    (
-        "IPSO (keypoint model)",
-        "ipso",
-        "full",
-        "sampled",
-        Some(37),
-        false,
-    ),
-    ("PHR", "phr", "full", "sampled", Some(18), false),
-    ("Guided", "guided", "full", "sampled", Some(8), false),
-    (
-        "Policy, no obstacle",
-        "policy",
-        "full",
-        "none",
-        Some(44),
-        false,
-    ),
-    (
-        "IPSO (weak model)",
-        "ipso",
-        "weak",
-        "sampled",
-        Some(21),
-        false,
-    ),
-    (
-        "PHR (weak model)",
-        "phr",
-        "weak",
-        "sampled",
-        Some(10),
-        false,
-    ),
-    (
-        "IPSO (simulator oracle)",
-        "ipso",
-        "oracle",
-        "sampled",
-        None,
-        false,
-    ),
-    (
+    with_obstacle("Policy", "policy", "full", Some(13), false),
+    with_obstacle("Planner", "planner", "full", Some(0), false),
+    with_obstacle("IPSO (keypoint model)", "ipso", "full", Some(37), false),
+    with_obstacle("PHR", "phr", "full", Some(18), false),
+    with_obstacle("Guided", "guided", "full", Some(8), false),
+    Column {
+        name: "Policy, no obstacle",
+        method: "policy",
+        model: "full",
+        obstacles: "none",
+        paper: Some(44),
+        variants: false,
+    },
+    with_obstacle("IPSO (weak model)", "ipso", "weak", Some(21), false),
+    with_obstacle("PHR (weak model)", "phr", "weak", Some(10), false),
+    with_obstacle("IPSO (simulator oracle)", "ipso", "oracle", None, false),
+    with_obstacle(
         "IPSO + variants (keypoint model)",
         "ipso",
         "full",
-        "sampled",
         None,
         true,
     ),
-    (
-        "IPSO + variants (weak model)",
-        "ipso",
-        "weak",
-        "sampled",
-        None,
-        true,
-    ),
+    with_obstacle("IPSO + variants (weak model)", "ipso", "weak", None, true),
 ];
 
 /// The settings of a column: the table's, and for a variants column also 8 random-walk copies
@@ -127,10 +114,12 @@ fn column_settings(settings: &MethodArgs, variants: bool) -> MethodArgs {
     s
 }
 
-/// The output directory name of a column.
-fn column_dir(method: &str, model: &str, obstacles: &str, variants: bool) -> String {
-    let extra = if variants { "-variants" } else { "" };
-    format!("{method}{extra}-{model}-{obstacles}")
+impl Column {
+    /// The output directory name of the column.
+    fn dir(&self) -> String {
+        let extra = if self.variants { "-variants" } else { "" };
+        format!("{}{extra}-{}-{}", self.method, self.model, self.obstacles)
+    }
 }
 
 /// Build the table.
@@ -142,9 +131,10 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
     let mut cells = Vec::new();
     let mut total = 0.0;
     let mut timing = serde_json::Map::new();
-    for (column, method, model, obstacles, paper, variants) in COLUMNS {
+    for c in &COLUMNS {
+        let (column, method, model, obstacles) = (c.name, c.method, c.model, c.obstacles);
         eprintln!("== {column}");
-        let name = column_dir(method, model, obstacles, variants);
+        let name = c.dir();
         let dir = out.join(&name);
         let summary = evaluate(&EvalPushTArgs {
             policy: a.policy.clone(),
@@ -161,7 +151,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             reference_unet: false,
             ddim_steps: None,
             sampler: None,
-            settings: column_settings(&a.settings, variants),
+            settings: column_settings(&a.settings, c.variants),
         })?;
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
         total += t.total_s;
@@ -175,10 +165,10 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             "trials": summary["trials"],
             "failures": summary["failures"],
             "mean_max_coverage": summary["mean_max_coverage"],
-            "paper": paper.map_or("-".to_string(), |p| format!("{p}/60")),
+            "paper": c.paper.map_or("-".to_string(), |p| format!("{p}/60")),
         }));
     }
-    let header: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
+    let header: Vec<&str> = COLUMNS.iter().map(|c| c.name).collect();
     let md = markdown_table(&format!("PushT (seed {})", a.seed), &header, &cells);
     write_table(&out, "pusht", a.seed, &md, &cells)?;
     timing.insert("total_s".to_string(), json!(total));
@@ -227,16 +217,11 @@ mod tests {
             (8, 5.0)
         );
         // Every column writes to its own directory.
-        let mut dirs: Vec<String> = COLUMNS
-            .iter()
-            .map(|c| column_dir(c.1, c.2, c.3, c.5))
-            .collect();
+        let mut dirs: Vec<String> = COLUMNS.iter().map(Column::dir).collect();
         dirs.sort();
         dirs.dedup();
         assert_eq!(dirs.len(), COLUMNS.len());
-        assert_eq!(
-            column_dir("ipso", "full", "sampled", false),
-            "ipso-full-sampled"
-        );
+        assert_eq!(COLUMNS[2].dir(), "ipso-full-sampled");
+        assert_eq!(COLUMNS[9].dir(), "ipso-variants-full-sampled");
     }
 }

@@ -117,7 +117,7 @@ impl<C: TaskCost> IpsoController<C> {
         };
         let seqs = p.sample(&obs, n, ctx.rng)?;
         let seq = self.pick_sample(&obs, &seqs, ctx.rng)?.to_vec();
-        if self.sample_violations(ctx.plan_state, &seq) > self.cfg.threshold {
+        if self.violations(ctx.plan_state, &seq, 0)[0] > self.cfg.threshold {
             return Ok(None);
         }
         self.committed = Some((target, left - 1));
@@ -156,21 +156,13 @@ impl<C: TaskCost> IpsoController<C> {
         Ok(&seqs[k * per..(k + 1) * per])
     }
 
-    /// Σ G of one raw policy sample (H, A), predicted from `plan_state`: what the switch and
-    /// a committed follow compare with the threshold.
-    fn sample_violations(&self, plan_state: &[f64], seq: &[f32]) -> f64 {
-        let p = &self.policy;
-        self.cost
-            .evaluate(plan_state, seq, p.horizon(), p.meta.obs_steps - 1)[0]
-            .violations
-    }
-
-    /// Σ G of raw policy draws (N, H, A) for the switch: over the whole horizon, or over
-    /// their first `switch_steps` executed steps.
-    fn switch_violations(&self, plan_state: &[f64], seqs: &[f32]) -> Vec<f64> {
+    /// Σ G of raw policy draws (N, H, A), predicted from `plan_state`, over their first
+    /// `steps` executed steps (0: the whole horizon): what the switch (with `switch_steps`),
+    /// `free_draws` and a committed follow (whole horizon) compare with the threshold.
+    fn violations(&self, plan_state: &[f64], seqs: &[f32], steps: usize) -> Vec<f64> {
         let p = &self.policy;
         let (h, a, from) = (p.horizon(), p.action_dim(), p.meta.obs_steps - 1);
-        let k = match self.cfg.switch_steps {
+        let k = match steps {
             0 => h,
             s => (from + s).min(h),
         };
@@ -320,7 +312,8 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let lazy = self.cfg.lazy_draws && n > 1;
         let mut seqs = p.sample(ctx.obs_history, if lazy { 1 } else { n }, ctx.rng)?;
         let first = self.pick_sample(ctx.obs_history, &seqs, ctx.rng)?.to_vec();
-        let violates = self.switch_violations(ctx.plan_state, &first)[0] > self.cfg.threshold;
+        let steps = self.cfg.switch_steps;
+        let violates = self.violations(ctx.plan_state, &first, steps)[0] > self.cfg.threshold;
         if violates && lazy {
             seqs.extend(p.sample(ctx.obs_history, n - 1, ctx.rng)?);
         }
@@ -328,7 +321,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
             Some(first.as_slice())
         } else if self.cfg.free_draws {
             let per = p.horizon() * p.action_dim();
-            let g = self.switch_violations(ctx.plan_state, &seqs);
+            let g = self.violations(ctx.plan_state, &seqs, steps);
             g.iter()
                 .position(|&v| v <= self.cfg.threshold)
                 .map(|k| &seqs[k * per..(k + 1) * per])
