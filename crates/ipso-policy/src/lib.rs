@@ -11,5 +11,6 @@ pub mod schedule;
 pub mod tensors;
 pub mod train;
 pub mod unet;
+pub mod weights;
 
 pub use policy::DiffusionPolicy;

@@ -1,13 +1,14 @@
 //! A trained diffusion policy: network, schedule, normalisers and observation settings, saved
-//! as a directory (`policy.json` + `model.safetensors`), with batched sampling.
+//! as a directory (`policy.json` + `model.safetensors`, or its shards past 20 MB: `weights.rs`),
+//! with batched sampling.
 
 use crate::config::UnetConfig;
 use crate::error::{PolicyError, Result, check_finite, io_err};
 use crate::fast::FastUnet;
 use crate::features::ObsFeatures;
 use crate::schedule::{NoiseSchedule, Sampler, ScheduleConfig, randn};
-use crate::tensors::{read_tensor_file, write_tensor_file};
 use crate::unet::{ConditionalUnet1d, named_tensors, unet_from_tensors};
+use crate::weights::{SHARD_BYTES, read_weights, write_weights};
 use burn::tensor::{Device, Tensor, TensorData};
 use ipso_data::normalizer::MinMaxNormalizer;
 use rand::Rng;
@@ -18,8 +19,8 @@ use std::sync::Arc;
 
 /// File name of the policy description inside a policy directory.
 pub const META_FILE: &str = "policy.json";
-/// File name of the (EMA) weights inside a policy directory.
-pub const WEIGHTS_FILE: &str = "model.safetensors";
+/// File name of the (EMA) weights inside a policy directory (sharded past 20 MB).
+pub use crate::weights::WEIGHTS_FILE;
 
 /// Everything about a policy but its weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -162,7 +163,7 @@ impl DiffusionPolicy {
         self
     }
 
-    /// Load a policy directory (`policy.json` + `model.safetensors`).
+    /// Load a policy directory (`policy.json` + `model.safetensors` or its shards).
     pub fn load(dir: &Path) -> Result<Self> {
         let meta_path = dir.join(META_FILE);
         let text = std::fs::read_to_string(&meta_path).map_err(io_err(&meta_path))?;
@@ -172,7 +173,7 @@ impl DiffusionPolicy {
         })?;
         meta.validate()?;
         let device = Device::flex();
-        let tensors = read_tensor_file(&dir.join(WEIGHTS_FILE))?;
+        let tensors = read_weights(dir)?;
         let unet = unet_from_tensors(&meta.unet, &tensors, &device)?;
         Self::new(meta, unet, device)
     }
@@ -348,11 +349,12 @@ impl DiffusionPolicy {
     }
 }
 
-/// Write `policy.json` and `model.safetensors` for `unet` into `dir`.
+/// Write `policy.json` and `model.safetensors` (shards of at most 20 MB past that) for `unet`
+/// into `dir`.
 pub fn save_policy_dir(dir: &Path, meta: &PolicyMeta, unet: &ConditionalUnet1d) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let meta_path = dir.join(META_FILE);
     let text = serde_json::to_string_pretty(meta).expect("meta serialises");
     std::fs::write(&meta_path, text).map_err(io_err(&meta_path))?;
-    write_tensor_file(&dir.join(WEIGHTS_FILE), &named_tensors(unet), None)
+    write_weights(dir, &named_tensors(unet), SHARD_BYTES)
 }

@@ -200,6 +200,17 @@ fn lerobot_export_reloads_to_the_same_network() {
     policy.save(&native).unwrap();
     let again = DiffusionPolicy::load(&native).unwrap();
     assert_eq!(policy.predict_noise(x, t, c), again.predict_noise(x, t, c));
+    // So do weights split into shards (here of at most 20 kB each, as a large policy's are
+    // past 20 MB).
+    let sharded = dir.join("sharded");
+    let tensors = ipso_policy::unet::named_tensors(&policy.unet);
+    ipso_policy::weights::write_weights(&sharded, &tensors, 20_000).unwrap();
+    std::fs::copy(native.join("policy.json"), sharded.join("policy.json")).unwrap();
+    let shards = std::fs::read_dir(&sharded).unwrap().count() - 2;
+    assert!(shards > 2, "{shards} shards");
+    assert!(!sharded.join("model.safetensors").exists());
+    let whole = DiffusionPolicy::load(&sharded).unwrap();
+    assert_eq!(policy.predict_noise(x, t, c), whole.predict_noise(x, t, c));
     // The fast path and the burn reference agree.
     let (fast, reference) = (
         policy.predict_noise(x, t, c),

@@ -3,7 +3,8 @@
 
 use super::methods::{MethodArgs, MethodSettings, Task};
 use super::run_dir::{
-    Resumed, check_same_settings, file_fingerprint, load_eval_policy, resume_run, write_summaries,
+    Resumed, check_same_settings, load_eval_policy, policy_weights_fingerprint, resume_run,
+    write_summaries,
 };
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -168,7 +169,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             "layout": a.layout,
             "seed": a.seed,
             "policy": a.policy.display().to_string(),
-            "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
+            "policy_weights_fnv1a": policy_weights_fingerprint(&a.policy)?,
             "reference_unet": a.reference_unet,
             "settings": settings,
         }),

@@ -4,7 +4,8 @@
 
 use super::methods::{MethodArgs, MethodSettings, Task};
 use super::run_dir::{
-    Resumed, check_same_settings, file_fingerprint, load_eval_policy, resume_run, write_summaries,
+    Resumed, check_same_settings, file_fingerprint, load_eval_policy, policy_weights_fingerprint,
+    resume_run, write_summaries,
 };
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -256,7 +257,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "env_seeds": a.env_seeds,
         "seed": a.seed,
         "policy": a.policy.display().to_string(),
-        "policy_weights_fnv1a": file_fingerprint(&a.policy.join("model.safetensors"))?,
+        "policy_weights_fnv1a": policy_weights_fingerprint(&a.policy)?,
         "model": a.model,
         "model_weights_fnv1a": model_file.as_deref().map(file_fingerprint).transpose()?,
         "reference_unet": a.reference_unet,

@@ -78,11 +78,38 @@ where
 /// FNV-1a hash of a file (a policy's or a model's weights), so results of a retrained model
 /// are never mixed with older ones.
 pub fn file_fingerprint(file: &Path) -> Result<String> {
-    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
-    let hash = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    });
+    files_fingerprint(&[file.to_path_buf()])
+}
+
+/// FNV-1a over the bytes of `files` one after the other, as 16 hex digits.
+fn files_fingerprint(files: &[std::path::PathBuf]) -> Result<String> {
+    let mut hash = 0xcbf2_9ce4_8422_2325u64;
+    for file in files {
+        let bytes =
+            std::fs::read(file).with_context(|| format!("cannot read {}", file.display()))?;
+        hash = bytes
+            .iter()
+            .fold(hash, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3));
+    }
     Ok(format!("{hash:016x}"))
+}
+
+/// Fingerprint of a policy directory's weights: of `model.safetensors` (as
+/// [`file_fingerprint`]), or, for sharded weights, of the index and then its shards in name
+/// order.
+pub fn policy_weights_fingerprint(dir: &Path) -> Result<String> {
+    use ipso_policy::weights::{INDEX_FILE, WEIGHTS_FILE, read_shard_index};
+    let single = dir.join(WEIGHTS_FILE);
+    let index = dir.join(INDEX_FILE);
+    if single.exists() || !index.exists() {
+        return file_fingerprint(&single);
+    }
+    let shards = read_shard_index(&index)
+        .with_context(|| format!("cannot read the policy weights of {}", dir.display()))?
+        .shard_files();
+    let mut files = vec![index];
+    files.extend(shards.iter().map(|s| dir.join(s)));
+    files_fingerprint(&files)
 }
 
 /// Record `identity` (method, seed, settings, fingerprints…) in `out/methods.json`; when the
@@ -177,5 +204,31 @@ mod tests {
             md,
             "| maze (seed 0) | IPSO | Oracle |\n|---|---|---|\n| ours | 9/33 | 0/33 |\n| paper | 25/33 | - |\n"
         );
+    }
+
+    #[test]
+    fn weights_fingerprints_follow_every_shard() {
+        use ipso_policy::unet::NamedTensor;
+        use ipso_policy::weights::write_weights;
+        let dir = std::env::temp_dir().join(format!("ipso-fp-{}", std::process::id()));
+        let t = |name: &str, v: f32| NamedTensor {
+            name: name.into(),
+            shape: vec![8],
+            data: vec![v; 8],
+        };
+        // One file: the fingerprint is that file's.
+        write_weights(&dir, &[t("a", 1.0), t("b", 2.0)], 1000).unwrap();
+        let single = policy_weights_fingerprint(&dir).unwrap();
+        assert_eq!(
+            single,
+            file_fingerprint(&dir.join("model.safetensors")).unwrap()
+        );
+        // Two shards of 32 bytes: the fingerprint changes with the second one's values.
+        write_weights(&dir, &[t("a", 1.0), t("b", 2.0)], 40).unwrap();
+        let sharded = policy_weights_fingerprint(&dir).unwrap();
+        write_weights(&dir, &[t("a", 1.0), t("b", 3.0)], 40).unwrap();
+        let changed = policy_weights_fingerprint(&dir).unwrap();
+        assert!(sharded != single && sharded != changed);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
