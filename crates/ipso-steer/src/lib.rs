@@ -28,17 +28,17 @@ pub(crate) fn check(ok: bool, name: &str, allowed: &str) -> Result<(), String> {
 
 /// True for a count option that is off (0): such options are left out of serialized settings,
 /// so records of runs made before the option existed still match.
-pub(crate) fn is_zero(n: &usize) -> bool {
+pub fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 
 /// True for a switch that is off, left out of serialized settings like [`is_zero`].
-pub(crate) fn is_false(b: &bool) -> bool {
+pub fn is_false(b: &bool) -> bool {
     !*b
 }
 
 /// True for a real-valued option that is off (0.0), left out of serialized settings like
 /// [`is_zero`].
-pub(crate) fn is_zero_f64(x: &f64) -> bool {
+pub fn is_zero_f64(x: &f64) -> bool {
     *x == 0.0
 }

@@ -22,7 +22,7 @@ pub struct MethodSettings {
     /// (maze: added to the agent radius of G's contact test; PushT: to the obstacle's radius,
     /// for G and the margin term). 0 (default): off,
     /// G is the true obstacle. Not written when 0, so earlier runs still resume.
-    #[serde(skip_serializing_if = "is_zero_f64")]
+    #[serde(skip_serializing_if = "ipso_steer::is_zero_f64")]
     pub safety: f64,
     /// Policy samples PHR ranks.
     pub phr_samples: usize,
@@ -81,11 +81,6 @@ impl MethodSettings {
             Task::PushT => Self::pusht(),
         }
     }
-}
-
-/// True for an option that is off (0.0), left out of written settings.
-fn is_zero_f64(x: &f64) -> bool {
-    *x == 0.0
 }
 
 /// Lay the keys of `over` onto `base`, table by table.
