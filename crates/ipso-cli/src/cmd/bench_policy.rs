@@ -146,11 +146,7 @@ fn fast_train_step_ms(cfg: &UnetConfig, batch: usize, repeats: usize) -> Result<
             Ok((_, g)) => g,
             Err(e) => return failed = Some(e),
         };
-        for (i, (p, g)) in params.iter_mut().zip(&grads).enumerate() {
-            state.adamw(&optim, i, 1e-4, p, g);
-            state.ema_update(i, 0.99, p);
-        }
-        state.step += 1;
+        state.step_all(&optim, 1e-4, 0.99, &mut params, &grads);
     });
     if let Some(e) = failed {
         return Err(e.into());

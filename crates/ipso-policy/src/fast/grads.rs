@@ -219,9 +219,19 @@ fn block_tensors(
     }
 }
 
+/// A piece of the network whose gradients export on their own: a residual block, or a
+/// resampling convolution.
+enum Part<'a> {
+    Block(&'a ResBlock, &'a BlockGrad),
+    Conv(&'a Conv, &'a LinGrad),
+}
+
 impl FastUnet {
-    /// All gradients as tensors in burn's visit order and layout (see the module doc).
+    /// All gradients as tensors in burn's visit order and layout (see the module doc). The
+    /// blocks and resampling convolutions convert in parallel (plain copies, so the result
+    /// does not depend on the threads) and join in order.
     pub(crate) fn export_grads(&self, g: &NetGrads, cg: &CondGrads) -> Vec<Vec<f32>> {
+        use rayon::prelude::*;
         let fw = self.film.n();
         let mut out = Vec::new();
         for lin in [&cg.step1, &cg.step2] {
@@ -229,25 +239,47 @@ impl FastUnet {
             out.push(lin.w.clone());
             out.push(lin.b.clone());
         }
+        let mut parts = Vec::new();
         for (s, sg) in self.down.iter().zip(&g.down) {
-            for (b, bg) in s.blocks.iter().zip(&sg.blocks) {
-                block_tensors(b, bg, &cg.film, fw, &mut out);
-            }
+            parts.extend(
+                s.blocks
+                    .iter()
+                    .zip(&sg.blocks)
+                    .map(|(b, bg)| Part::Block(b, bg)),
+            );
             if let (Some(c), Some(cgr)) = (&s.resample, &sg.resample) {
-                conv_tensors(c, cgr, &mut out);
+                parts.push(Part::Conv(c, cgr));
             }
         }
-        for (b, bg) in self.mid.iter().zip(&g.mid) {
-            block_tensors(b, bg, &cg.film, fw, &mut out);
-        }
+        parts.extend(
+            self.mid
+                .iter()
+                .zip(&g.mid)
+                .map(|(b, bg)| Part::Block(b, bg)),
+        );
         for (s, sg) in self.up.iter().zip(&g.up) {
-            for (b, bg) in s.blocks.iter().zip(&sg.blocks) {
-                block_tensors(b, bg, &cg.film, fw, &mut out);
-            }
+            parts.extend(
+                s.blocks
+                    .iter()
+                    .zip(&sg.blocks)
+                    .map(|(b, bg)| Part::Block(b, bg)),
+            );
             if let (Some(c), Some(cgr)) = (&s.resample, &sg.resample) {
-                conv_tensors(c, cgr, &mut out);
+                parts.push(Part::Conv(c, cgr));
             }
         }
+        let pieces: Vec<Vec<Vec<f32>>> = parts
+            .par_iter()
+            .map(|part| {
+                let mut piece = Vec::new();
+                match part {
+                    Part::Block(b, bg) => block_tensors(b, bg, &cg.film, fw, &mut piece),
+                    Part::Conv(c, cgr) => conv_tensors(c, cgr, &mut piece),
+                }
+                piece
+            })
+            .collect();
+        out.extend(pieces.into_iter().flatten());
         conv_tensors(&self.final_conv, &g.final_conv, &mut out);
         out.push(g.final_gn.g.clone());
         out.push(g.final_gn.b.clone());

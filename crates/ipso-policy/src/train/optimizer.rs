@@ -87,30 +87,99 @@ impl OptimState {
     /// One AdamW update of parameter `i` in place at learning rate `lr`, for step number
     /// `self.step + 1` (bias correction).
     pub fn adamw(&mut self, cfg: &OptimConfig, i: usize, lr: f64, param: &mut [f32], grad: &[f32]) {
-        let t = (self.step + 1) as i32;
-        let bc1 = 1.0 - cfg.beta1.powi(t);
-        let bc2 = 1.0 - cfg.beta2.powi(t);
-        let (b1, b2) = (cfg.beta1 as f32, cfg.beta2 as f32);
-        let decay = (1.0 - lr * cfg.weight_decay) as f32;
-        let step_size = (lr / bc1) as f32;
-        let bc2_sqrt = bc2.sqrt() as f32;
-        let eps = cfg.eps as f32;
-        let (m, v) = (&mut self.m[i], &mut self.v[i]);
-        for k in 0..param.len() {
-            let g = grad[k];
-            m[k] = b1 * m[k] + (1.0 - b1) * g;
-            v[k] = b2 * v[k] + (1.0 - b2) * g * g;
-            let denom = v[k].sqrt() / bc2_sqrt + eps;
-            param[k] = param[k] * decay - step_size * m[k] / denom;
-        }
+        let c = AdamCoeffs::new(cfg, self.step, lr);
+        c.apply(param, grad, &mut self.m[i], &mut self.v[i]);
     }
 
     /// Blend parameter `i` into the EMA with `decay`.
     pub fn ema_update(&mut self, i: usize, decay: f64, param: &[f32]) {
+        blend(&mut self.ema[i], param, decay as f32);
+    }
+
+    /// One whole optimisation step: AdamW on every parameter tensor with its gradient, then
+    /// the EMA blend with `decay`, and the step count advanced. The same arithmetic as
+    /// [`Self::adamw`] and [`Self::ema_update`] tensor by tensor, element for element, but
+    /// spread over the rayon threads in fixed chunks, so the result has the same bits for
+    /// any thread count.
+    pub fn step_all(
+        &mut self,
+        cfg: &OptimConfig,
+        lr: f64,
+        decay: f64,
+        params: &mut [Vec<f32>],
+        grads: &[Vec<f32>],
+    ) {
+        use rayon::prelude::*;
+        /// Elements per work item.
+        const CHUNK: usize = 1 << 15;
+        let c = AdamCoeffs::new(cfg, self.step, lr);
         let d = decay as f32;
-        for (e, &p) in self.ema[i].iter_mut().zip(param) {
-            *e = d * *e + (1.0 - d) * p;
+        let mut work = Vec::new();
+        let tensors = params
+            .iter_mut()
+            .zip(grads)
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+            .zip(self.ema.iter_mut());
+        for (((p, g), (m, v)), e) in tensors {
+            let chunks = p
+                .chunks_mut(CHUNK)
+                .zip(g.chunks(CHUNK))
+                .zip(m.chunks_mut(CHUNK).zip(v.chunks_mut(CHUNK)))
+                .zip(e.chunks_mut(CHUNK));
+            work.extend(chunks);
         }
+        work.into_par_iter().for_each(|(((p, g), (m, v)), e)| {
+            c.apply(p, g, m, v);
+            blend(e, p, d);
+        });
+        self.step += 1;
+    }
+}
+
+/// AdamW's per-step constants, computed once for all tensors.
+#[derive(Debug, Clone, Copy)]
+struct AdamCoeffs {
+    b1: f32,
+    b2: f32,
+    decay: f32,
+    step_size: f32,
+    bc2_sqrt: f32,
+    eps: f32,
+}
+
+impl AdamCoeffs {
+    /// The constants for step number `step + 1` at learning rate `lr`.
+    fn new(cfg: &OptimConfig, step: usize, lr: f64) -> Self {
+        let t = (step + 1) as i32;
+        let bc1 = 1.0 - cfg.beta1.powi(t);
+        let bc2 = 1.0 - cfg.beta2.powi(t);
+        Self {
+            b1: cfg.beta1 as f32,
+            b2: cfg.beta2 as f32,
+            decay: (1.0 - lr * cfg.weight_decay) as f32,
+            step_size: (lr / bc1) as f32,
+            bc2_sqrt: bc2.sqrt() as f32,
+            eps: cfg.eps as f32,
+        }
+    }
+
+    /// Update `param` and its moments `m`, `v` in place with `grad` (all the same length).
+    fn apply(&self, param: &mut [f32], grad: &[f32], m: &mut [f32], v: &mut [f32]) {
+        let (b1, b2) = (self.b1, self.b2);
+        for k in 0..param.len() {
+            let g = grad[k];
+            m[k] = b1 * m[k] + (1.0 - b1) * g;
+            v[k] = b2 * v[k] + (1.0 - b2) * g * g;
+            let denom = v[k].sqrt() / self.bc2_sqrt + self.eps;
+            param[k] = param[k] * self.decay - self.step_size * m[k] / denom;
+        }
+    }
+}
+
+/// `ema ← d · ema + (1 − d) · param`, element by element.
+fn blend(ema: &mut [f32], param: &[f32], d: f32) {
+    for (e, &p) in ema.iter_mut().zip(param) {
+        *e = d * *e + (1.0 - d) * p;
     }
 }
 
@@ -154,5 +223,45 @@ mod tests {
         for (a, b) in p.iter().zip(want) {
             assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         }
+    }
+
+    #[test]
+    fn a_whole_step_equals_the_tensor_by_tensor_updates_bit_for_bit() {
+        // Tensors larger and smaller than a work chunk, moments already non-zero.
+        let sizes = [3usize, 70_000, 40_000, 1];
+        let val = |i: usize, k: usize, s: f32| ((i * 7919 + k * 104_729) % 1000) as f32 * s - 0.5;
+        let params: Vec<Vec<f32>> = sizes
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| (0..n).map(|k| val(i, k, 1e-3)).collect())
+            .collect();
+        let grads: Vec<Vec<f32>> = sizes
+            .iter()
+            .enumerate()
+            .map(|(i, &n)| (0..n).map(|k| val(i + 1, k, 2e-3)).collect())
+            .collect();
+        let cfg = OptimConfig::default();
+        let mut a = OptimState::new(&params);
+        let (mut pa, mut pb) = (params.clone(), params.clone());
+        for _ in 0..3 {
+            for (i, (p, g)) in pa.iter_mut().zip(&grads).enumerate() {
+                a.adamw(&cfg, i, 1e-4, p, g);
+                a.ema_update(i, 0.9, p);
+            }
+            a.step += 1;
+        }
+        let mut b = OptimState::new(&params);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            for _ in 0..3 {
+                b.step_all(&cfg, 1e-4, 0.9, &mut pb, &grads);
+            }
+        });
+        assert_eq!(a, b);
+        assert_eq!(pa, pb);
+        assert_ne!(pa, params, "the parameters moved");
     }
 }

@@ -232,12 +232,8 @@ impl<'a> Trainer<'a> {
             if !value.is_finite() {
                 return Err(non_finite(value));
             }
-            let state = &mut self.state;
-            for (i, (p, g)) in self.params.iter_mut().zip(&grads).enumerate() {
-                state.adamw(&optim, i, lr, p, g);
-                state.ema_update(i, decay, p);
-            }
-            self.state.step += 1;
+            self.state
+                .step_all(&optim, lr, decay, &mut self.params, &grads);
             return Ok(value);
         }
         let loss = self.loss(&self.model, &batch)?;

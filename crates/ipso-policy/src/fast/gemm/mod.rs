@@ -37,19 +37,38 @@ pub(crate) struct PackedLinear {
 }
 
 impl PackedLinear {
-    /// Pack `W[p][j] = w(p, j)` for `p < k`, `j < n`, and the bias (length `n`).
-    pub(crate) fn new(k: usize, n: usize, w: impl Fn(usize, usize) -> f32, bias: &[f32]) -> Self {
+    /// Pack `W[p][j] = w(p, j)` for `p < k`, `j < n`, and the bias (length `n`). Large
+    /// matrices pack their panels on the rayon threads (plain copies: the same result).
+    pub(crate) fn new(
+        k: usize,
+        n: usize,
+        w: impl Fn(usize, usize) -> f32 + Sync,
+        bias: &[f32],
+    ) -> Self {
+        use rayon::prelude::*;
+        /// Weights below which packing stays on the calling thread.
+        const PARALLEL_FROM: usize = 1 << 16;
         let np = n.div_ceil(NR);
         let mut panels = vec![Lane([0.0; NR]); np * k];
-        for jp in 0..np {
-            for p in 0..k {
-                let lane = &mut panels[jp * k + p].0;
-                for (jj, v) in lane.iter_mut().enumerate() {
+        let pack = |jp: usize, panel: &mut [Lane]| {
+            for (p, lane) in panel.iter_mut().enumerate() {
+                for (jj, v) in lane.0.iter_mut().enumerate() {
                     let j = jp * NR + jj;
                     if j < n {
                         *v = w(p, j);
                     }
                 }
+            }
+        };
+        // A panel holds k lanes (none when k = 0).
+        if k * n >= PARALLEL_FROM {
+            panels
+                .par_chunks_mut(k)
+                .enumerate()
+                .for_each(|(jp, panel)| pack(jp, panel));
+        } else if k > 0 {
+            for (jp, panel) in panels.chunks_mut(k).enumerate() {
+                pack(jp, panel);
             }
         }
         let mut b = vec![Lane([0.0; NR]); np];
