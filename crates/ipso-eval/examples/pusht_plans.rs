@@ -160,17 +160,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .split_once('=')
             .ok_or_else(|| format!("expected KEY=VALUE, got {kv:?}"))?;
         let v: f64 = value.parse()?;
+        // Counts must be whole numbers: "2.5" is refused rather than truncated.
+        let count = || {
+            value
+                .parse::<usize>()
+                .map_err(|e| format!("{key} needs a whole number, got {value:?}: {e}"))
+        };
         match key {
             "w_align" => cfg.w_align = v,
             "w_margin" => cfg.w_margin = v,
             "margin" => margin = v,
             "t_hat" => cfg.alignment.noise_level = v,
-            "draws" => cfg.alignment.draws = v as usize,
+            "draws" => cfg.alignment.draws = count()?,
             "min_std" => cfg.cem.min_std = v,
-            "smooth" => cfg.cem.smooth = v as usize,
+            "smooth" => cfg.cem.smooth = count()?,
             "local_std" => cfg.cem.local_std = v,
-            "iterations" => cfg.cem.iterations = v as usize,
-            "population" => cfg.cem.population = v as usize,
+            "iterations" => cfg.cem.iterations = count()?,
+            "population" => cfg.cem.population = count()?,
             _ => return Err(format!("unknown key {key:?}").into()),
         }
     }
