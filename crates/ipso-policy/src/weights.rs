@@ -8,7 +8,7 @@ use crate::tensors::{ShapedData, read_tensor_file, write_tensor_file};
 use crate::unet::NamedTensor;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The single weights file.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
@@ -38,7 +38,7 @@ impl ShardIndex {
 }
 
 /// Read and parse a shard index file.
-pub fn read_shard_index(path: &Path) -> Result<ShardIndex> {
+fn read_shard_index(path: &Path) -> Result<ShardIndex> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     serde_json::from_str(&text).map_err(|e| PolicyError::Parse {
         path: path.to_path_buf(),
@@ -105,28 +105,51 @@ fn remove_weights(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// `dir`'s shard index, or None when its weights are the one [`WEIGHTS_FILE`] (also when
+/// neither file exists: reading it then names the missing file). The one place that decides
+/// the layout; a shard name that leaves the directory is refused here.
+fn shard_index(dir: &Path) -> Result<Option<ShardIndex>> {
+    let index_path = dir.join(INDEX_FILE);
+    if dir.join(WEIGHTS_FILE).exists() || !index_path.exists() {
+        return Ok(None);
+    }
+    let index = read_shard_index(&index_path)?;
+    for shard in index.weight_map.values() {
+        if Path::new(shard).components().count() != 1 || shard.contains("..") {
+            return Err(PolicyError::Safetensors {
+                path: index_path,
+                msg: format!("shard `{shard}` is not a file name in {dir:?}"),
+            });
+        }
+    }
+    Ok(Some(index))
+}
+
+/// The files that hold `dir`'s weights, in a fixed order: [`WEIGHTS_FILE`], or the
+/// [`INDEX_FILE`] and then its shards in name order (what a fingerprint of the weights reads).
+pub fn weight_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    Ok(match shard_index(dir)? {
+        None => vec![dir.join(WEIGHTS_FILE)],
+        Some(index) => std::iter::once(dir.join(INDEX_FILE))
+            .chain(index.shard_files().iter().map(|s| dir.join(s)))
+            .collect(),
+    })
+}
+
 /// Read `dir`'s weights: [`WEIGHTS_FILE`] if present, else the shards its [`INDEX_FILE`]
 /// lists. Refused with the file named: a missing or unreadable shard, a shard name that
 /// leaves the directory, a tensor the index places in a shard that lacks it, or one found in
 /// two shards.
 pub fn read_weights(dir: &Path) -> Result<BTreeMap<String, ShapedData>> {
-    let single = dir.join(WEIGHTS_FILE);
-    let index_path = dir.join(INDEX_FILE);
-    if single.exists() || !index_path.exists() {
-        return read_tensor_file(&single);
-    }
-    let index = read_shard_index(&index_path)?;
+    let Some(index) = shard_index(dir)? else {
+        return read_tensor_file(&dir.join(WEIGHTS_FILE));
+    };
     let bad = |msg: String| PolicyError::Safetensors {
-        path: index_path.clone(),
+        path: dir.join(INDEX_FILE),
         msg,
     };
     let mut out = BTreeMap::new();
     for shard in &index.shard_files() {
-        if Path::new(shard).components().count() != 1 || shard.contains("..") {
-            return Err(bad(format!(
-                "shard `{shard}` is not a file name in {dir:?}"
-            )));
-        }
         for (name, tensor) in read_tensor_file(&dir.join(shard))? {
             if out.insert(name.clone(), tensor).is_some() {
                 return Err(bad(format!("tensor `{name}` is in more than one shard")));

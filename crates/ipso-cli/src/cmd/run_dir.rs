@@ -96,19 +96,10 @@ fn files_fingerprint(files: &[std::path::PathBuf]) -> Result<String> {
 
 /// Fingerprint of a policy directory's weights: of `model.safetensors` (as
 /// [`file_fingerprint`]), or, for sharded weights, of the index and then its shards in name
-/// order.
+/// order ([`ipso_policy::weights::weight_files`]).
 pub fn policy_weights_fingerprint(dir: &Path) -> Result<String> {
-    use ipso_policy::weights::{INDEX_FILE, WEIGHTS_FILE, read_shard_index};
-    let single = dir.join(WEIGHTS_FILE);
-    let index = dir.join(INDEX_FILE);
-    if single.exists() || !index.exists() {
-        return file_fingerprint(&single);
-    }
-    let shards = read_shard_index(&index)
-        .with_context(|| format!("cannot read the policy weights of {}", dir.display()))?
-        .shard_files();
-    let mut files = vec![index];
-    files.extend(shards.iter().map(|s| dir.join(s)));
+    let files = ipso_policy::weights::weight_files(dir)
+        .with_context(|| format!("cannot read the policy weights of {}", dir.display()))?;
     files_fingerprint(&files)
 }
 
