@@ -167,10 +167,10 @@ fn pusht_settings_the_policy_or_task_cannot_serve() {
         args.extend_from_slice(extra);
         ipso(&args)
     };
-    // PushT has no goal in its observation to redirect.
-    let (code, err) = run(&["--redirected-samples", "4"]);
+    // A commitment to redirected targets without any redirected samples.
+    let (code, err) = run(&["--commit-replans", "2"]);
     assert_eq!(code, 1);
-    assert!(err.contains("ipso.redirected_samples"), "{err}");
+    assert!(err.contains("ipso.commit_replans"), "{err}");
     let (code, err) = run(&["--ddim-steps", "0"]);
     assert_eq!(code, 1);
     assert!(err.contains("ddim_steps"), "{err}");

@@ -5,6 +5,9 @@
 //!
 //! `cargo run --release -p ipso-eval --example pusht_trace -- TRIAL [SEED] [POLICY_DIR]
 //! [VARIANTS] [VARIANT_STD]` (defaults: seed 5, `models/pusht`, no policy-sample variants).
+//! In place of VARIANTS, a `.json` file of IPSO settings (keys of `IpsoConfig`, over PushT's
+//! defaults) sets everything; a `C` after the plan mark shows a call that leaves IPSO
+//! committed to a redirected target (`commit_replans`).
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::coverage::coverage;
@@ -12,6 +15,9 @@ use ipso_envs::pusht::obstacle::t_signed_distance;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial};
 use ipso_policy::DiffusionPolicy;
+use ipso_policy::error::PolicyError;
+use ipso_steer::controller::{Context, Controller, Decision};
+use ipso_steer::cost::TaskCost;
 use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
 use ipso_steer::pusht::PushTObstacleCost;
 use std::sync::Arc;
@@ -24,9 +30,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .parse()?;
     let seed: u64 = args.get(2).map_or(Ok(5), |s| s.parse())?;
     let dir = args.get(3).map_or("models/pusht", String::as_str);
-    let mut cfg = IpsoConfig::pusht();
-    cfg.policy_variants = args.get(4).map_or(Ok(0), |s| s.parse())?;
-    cfg.variant_std = args.get(5).map_or(Ok(0.0), |s| s.parse())?;
+    let cfg = match args.get(4).filter(|a| a.ends_with(".json")) {
+        Some(path) => settings_from_json(path)?,
+        None => {
+            let mut cfg = IpsoConfig::pusht();
+            cfg.policy_variants = args.get(4).map_or(Ok(0), |s| s.parse())?;
+            cfg.variant_std = args.get(5).map_or(Ok(0.0), |s| s.parse())?;
+            cfg
+        }
+    };
     let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir))?);
     let params = PushTParams::default();
     let trials = make_pusht_trials(
@@ -43,7 +55,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         agent_radius: params.agent_radius,
         margin: 10.0,
     };
-    let mut ctrl = IpsoController::new(policy.clone(), cost, cfg, Objective::Ipso)?;
+    let mut ctrl = Logged {
+        inner: IpsoController::new(policy.clone(), cost, cfg, Objective::Ipso)?,
+        committed: Vec::new(),
+    };
     let mut env = PushT::new(params.clone());
     let goal = env.goal();
     let opts = PushTRunOptions {
@@ -65,9 +80,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let agent_gap = obstacle.signed_distance(s.agent) - params.agent_radius;
         let block_gap = t_signed_distance(obstacle.center, &s.block) - obstacle.radius;
         println!(
-            "{:4} {} ({:5.1}, {:5.1}) ({:5.1}, {:5.1}, {:5.2}) {:.3} ({:6.1}, {:6.1})",
+            "{:4} {}{} ({:5.1}, {:5.1}) ({:5.1}, {:5.1}, {:5.2}) {:.3} ({:6.1}, {:6.1})",
             k * every,
             if call.planned { "P" } else { "." },
+            if ctrl.committed.get(k) == Some(&true) {
+                "C"
+            } else {
+                " "
+            },
             s.agent[0],
             s.agent[1],
             s.block.x,
@@ -83,4 +103,35 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rec.success, rec.reason, rec.steps, rec.planner_calls, rec.max_coverage
     );
     Ok(())
+}
+
+/// PushT's IPSO defaults with the keys of a JSON object file laid over them.
+fn settings_from_json(path: &str) -> Result<IpsoConfig, Box<dyn std::error::Error>> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+    let over: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
+    let mut merged = serde_json::to_value(IpsoConfig::pusht())?;
+    let (Some(m), Some(o)) = (merged.as_object_mut(), over.as_object()) else {
+        return Err(format!("{path}: expected a JSON object of IPSO settings").into());
+    };
+    m.extend(o.clone());
+    Ok(serde_json::from_value(merged).map_err(|e| format!("{path}: {e}"))?)
+}
+
+/// IPSO, recording after each call whether it is committed to a redirected target.
+struct Logged<C: TaskCost> {
+    inner: IpsoController<C>,
+    committed: Vec<bool>,
+}
+
+impl<C: TaskCost> Controller for Logged<C> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
+        let d = self.inner.decide(ctx)?;
+        self.committed.push(self.inner.committed().is_some());
+        Ok(d)
+    }
 }

@@ -61,16 +61,26 @@ pub trait TaskCost: Send + Sync {
     }
 
     /// `obs_history` asking for the same target as `redirected` (one history of
-    /// [`TaskCost::redirected_observations`]), or None once the agent in `plan_state` has
-    /// reached that target (and always None, the default, for tasks that do not redirect).
+    /// [`TaskCost::redirected_observations`], made from the history `made_from`), or None once
+    /// the agent in `plan_state` has reached that target (and always None, the default, for
+    /// tasks that do not redirect).
     fn keep_target(
         &self,
         obs_history: &[f32],
         plan_state: &[f64],
         redirected: &[f32],
+        made_from: &[f32],
     ) -> Option<Vec<f32>> {
-        let _ = (obs_history, plan_state, redirected);
+        let _ = (obs_history, plan_state, redirected, made_from);
         None
+    }
+
+    /// Map `seq` (H, A raw), a policy sample drawn for the redirected history `redirected`,
+    /// back into the frame of the real history `obs_history` (PushT: the targets shifted back
+    /// by the shift of the observation). The default leaves it as it is: a task whose
+    /// redirection only changes the target (the maze goal) samples real actions already.
+    fn unredirect(&self, obs_history: &[f32], redirected: &[f32], seq: &mut [f32]) {
+        let _ = (obs_history, redirected, seq);
     }
 
     /// Whether [`TaskCost::redirected_observations`] gives anything (false, the default: the

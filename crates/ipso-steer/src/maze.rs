@@ -162,6 +162,7 @@ impl crate::cost::TaskCost for MazeObstacleCost {
         obs_history: &[f32],
         plan_state: &[f64],
         redirected: &[f32],
+        _made_from: &[f32],
     ) -> Option<Vec<f32>> {
         if redirected.len() < 4 || !obs_history.len().is_multiple_of(4) {
             return None;
@@ -283,11 +284,17 @@ mod tests {
         // A redirected history asking for the goal (3, 2); the agent has since moved on.
         let redirected = [1.0f32, 2.0, 3.0, 2.0, 1.2, 2.0, 3.0, 2.0];
         let now = [1.4f32, 2.0, 7.0, 10.0, 1.6, 2.0, 7.0, 10.0];
-        let kept = c.keep_target(&now, &[1.6, 2.0], &redirected).unwrap();
+        let kept = c.keep_target(&now, &[1.6, 2.0], &redirected, &now).unwrap();
         assert_eq!(kept, [1.4, 2.0, 3.0, 2.0, 1.6, 2.0, 3.0, 2.0]);
         // Within half a cell of (3, 2): reached, nothing kept.
-        assert!(c.keep_target(&now, &[2.6, 2.1], &redirected).is_none());
-        assert!(c.keep_target(&now, &[2.4, 2.0], &redirected).is_some());
+        assert!(
+            c.keep_target(&now, &[2.6, 2.1], &redirected, &now)
+                .is_none()
+        );
+        assert!(
+            c.keep_target(&now, &[2.4, 2.0], &redirected, &now)
+                .is_some()
+        );
     }
 
     #[test]

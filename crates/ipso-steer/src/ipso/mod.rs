@@ -38,9 +38,9 @@ pub struct IpsoController<C: TaskCost> {
     objective: Objective,
     /// The previous call's plan (raw), when that call planned and `warm_start` is on.
     last_plan: Option<Vec<f32>>,
-    /// The redirected observation history whose sample the planner chose, and how many more
-    /// replans may follow its target (`commit_replans`).
-    committed: Option<(Vec<f32>, usize)>,
+    /// The redirected observation history whose sample the planner chose, the real history
+    /// it was made from, and how many more replans may follow its target (`commit_replans`).
+    committed: Option<(Vec<f32>, Vec<f32>, usize)>,
 }
 
 /// `plan` (H, A) advanced by `steps` time steps: its tail first, the last action repeated.
@@ -93,19 +93,19 @@ impl<C: TaskCost> IpsoController<C> {
     /// The committed redirected observation history and the replans it may still be followed
     /// for (`commit_replans`), if the last planned call chose a redirected sample.
     pub fn committed(&self) -> Option<(&[f32], usize)> {
-        self.committed.as_ref().map(|(o, n)| (o.as_slice(), *n))
+        self.committed.as_ref().map(|(o, _, n)| (o.as_slice(), *n))
     }
 
     /// With a committed target (`commit_replans`): a policy sample asked for it, executed when
     /// it is predicted free of the obstacle. None (and the commitment dropped) once the target
     /// is reached, the replans are used up, or the sample would hit the obstacle.
     fn follow_committed(&mut self, ctx: &mut Context<'_>) -> Result<Option<Decision>, PolicyError> {
-        let Some((target, left)) = self.committed.take() else {
+        let Some((target, made_from, left)) = self.committed.take() else {
             return Ok(None);
         };
         let Some(obs) = self
             .cost
-            .keep_target(ctx.obs_history, ctx.plan_state, &target)
+            .keep_target(ctx.obs_history, ctx.plan_state, &target, &made_from)
             .filter(|_| left > 0)
         else {
             return Ok(None);
@@ -116,11 +116,12 @@ impl<C: TaskCost> IpsoController<C> {
             _ => self.cfg.policy_samples.max(1),
         };
         let seqs = p.sample(&obs, n, ctx.rng)?;
-        let seq = self.pick_sample(&obs, &seqs, ctx.rng)?.to_vec();
+        let mut seq = self.pick_sample(&obs, &seqs, ctx.rng)?.to_vec();
+        self.cost.unredirect(ctx.obs_history, &obs, &mut seq);
         if self.violations(ctx.plan_state, &seq, 0)[0] > self.cfg.threshold {
             return Ok(None);
         }
-        self.committed = Some((target, left - 1));
+        self.committed = Some((target, made_from, left - 1));
         self.last_plan = None;
         Ok(Some(Decision {
             actions: executed_slice(&p, &seq).to_vec(),
@@ -219,7 +220,11 @@ impl<C: TaskCost> IpsoController<C> {
                     ctx.rng,
                 );
                 if !obs.is_empty() {
-                    let seqs = p.sample(&obs, 1, ctx.rng)?;
+                    let mut seqs = p.sample(&obs, 1, ctx.rng)?;
+                    let histories = obs.chunks_exact(ctx.obs_history.len());
+                    for (seq, o) in seqs.chunks_exact_mut(h * a).zip(histories) {
+                        self.cost.unredirect(ctx.obs_history, o, seq);
+                    }
                     redirected = (seeds.len(), obs);
                     seeds.extend(seqs.chunks_exact(h * a).map(<[f32]>::to_vec));
                 }
@@ -339,7 +344,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let (best, chosen) = self.plan(&mut ctx, &seqs)?;
         self.committed = chosen
             .filter(|_| self.cfg.commit_replans > 0)
-            .map(|obs| (obs, self.cfg.commit_replans));
+            .map(|obs| (obs, ctx.obs_history.to_vec(), self.cfg.commit_replans));
         if self.cfg.warm_start {
             self.last_plan = Some(best.clone());
         }
