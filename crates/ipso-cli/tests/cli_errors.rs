@@ -41,6 +41,17 @@ fn missing_and_malformed_configs() {
     let (code, err) = ipso(&["train", "--config", missing_data.to_str().unwrap()]);
     assert_eq!(code, 1);
     assert!(err.contains("nonexistent.zarr"), "{err}");
+
+    // Mirroring is PushT's symmetry; a maze store is refused before it is read.
+    let mirrored_maze = dir.join("mirror.toml");
+    std::fs::write(
+        &mirrored_maze,
+        "out = \"x\"\n[data]\nkind = \"maze\"\npath = \"/nonexistent.zarr\"\nmirror = true\n[train]\n",
+    )
+    .unwrap();
+    let (code, err) = ipso(&["train", "--config", mirrored_maze.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("data.mirror is for PushT"), "{err}");
 }
 
 #[test]

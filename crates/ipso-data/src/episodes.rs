@@ -35,6 +35,10 @@ pub struct Episodes {
     pub actions: Vec<f32>,
     /// Exclusive end index of each episode, increasing.
     pub episode_ends: Vec<usize>,
+    /// For each episode, the recorded episode it comes from: itself, or for an augmented copy
+    /// ([`Episodes::with_copies`]) the episode it was made from, so a validation split can
+    /// hold out a demonstration together with its copies.
+    pub origin: Vec<usize>,
 }
 
 impl Episodes {
@@ -46,12 +50,14 @@ impl Episodes {
         actions: Vec<f32>,
         episode_ends: Vec<usize>,
     ) -> Result<Self, EpisodeError> {
+        let origin = (0..episode_ends.len()).collect();
         let e = Self {
             obs_dim,
             action_dim,
             obs,
             actions,
             episode_ends,
+            origin,
         };
         e.validate()?;
         Ok(e)
@@ -78,6 +84,40 @@ impl Episodes {
         start..self.episode_ends[i]
     }
 
+    /// This buffer followed by `copies`, whose episode i is an augmented copy of this
+    /// buffer's episode i (same widths, same number of episodes; lengths may differ).
+    pub fn with_copies(mut self, copies: Episodes) -> Result<Self, EpisodeError> {
+        copies.validate()?;
+        if copies.obs_dim != self.obs_dim
+            || copies.action_dim != self.action_dim
+            || copies.num_episodes() != self.num_episodes()
+        {
+            return Err(EpisodeError::Inconsistent(format!(
+                "copies of {} episodes (obs {}, action {}) for {} episodes (obs {}, action {})",
+                copies.num_episodes(),
+                copies.obs_dim,
+                copies.action_dim,
+                self.num_episodes(),
+                self.obs_dim,
+                self.action_dim
+            )));
+        }
+        let offset = self.len();
+        let origins: Vec<usize> = self.origin.clone();
+        self.obs.extend(copies.obs);
+        self.actions.extend(copies.actions);
+        self.episode_ends
+            .extend(copies.episode_ends.iter().map(|e| e + offset));
+        self.origin.extend(origins);
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// True when episode `i` is a recorded episode rather than an augmented copy.
+    pub fn is_recorded(&self, i: usize) -> bool {
+        self.origin[i] == i
+    }
+
     /// Check shapes, ordering and finiteness.
     pub fn validate(&self) -> Result<(), EpisodeError> {
         if self.episode_ends.is_empty() || self.is_empty() {
@@ -86,6 +126,16 @@ impl Episodes {
         if self.obs_dim == 0 || self.action_dim == 0 {
             return Err(EpisodeError::Inconsistent(
                 "observation and action widths must be positive".into(),
+            ));
+        }
+        if self.origin.len() != self.episode_ends.len()
+            || self
+                .origin
+                .iter()
+                .any(|&o| o >= self.episode_ends.len() || self.origin[o] != o)
+        {
+            return Err(EpisodeError::Inconsistent(
+                "every episode's origin must be a recorded episode of the buffer".into(),
             ));
         }
         let mut prev = 0;

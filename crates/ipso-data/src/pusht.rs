@@ -7,6 +7,9 @@ use thiserror::Error;
 
 use crate::episodes::{EpisodeError, Episodes};
 use crate::zarr::{self, ZarrError};
+use ipso_envs::pusht::Pose;
+use ipso_envs::pusht::keypoints::keypoint_obs;
+use ipso_envs::pusht::mirror::Mirror;
 
 /// Folder name of the store inside the data directory.
 pub const STORE_NAME: &str = "pusht/pusht_cchi_v7_replay.zarr";
@@ -224,6 +227,33 @@ impl PushTDataset {
         o[18] = self.state[t * 5];
         o[19] = self.state[t * 5 + 1];
         o
+    }
+
+    /// The keypoint episodes mirrored across the goal T's symmetry axis
+    /// ([`ipso_envs::pusht::mirror`]): every step's agent, block pose and action reflected,
+    /// the keypoints recomputed from the reflected pose (reflected keypoints alone would come
+    /// in the mirrored T's order). Episode i mirrors episode i.
+    pub fn mirrored_keypoint_episodes(&self, goal: &Pose) -> Result<Episodes, PushTDataError> {
+        let m = Mirror::about_goal(goal);
+        let n = self.len();
+        let mut obs = Vec::with_capacity(n * 20);
+        let mut actions = Vec::with_capacity(n * 2);
+        for t in 0..n {
+            let s = &self.state[t * 5..t * 5 + 5];
+            let [ax, ay, bx, by, angle] = std::array::from_fn(|k| s[k] as f64);
+            let o = keypoint_obs(&m.pose(&Pose::new(bx, by, angle)), m.point([ax, ay]));
+            obs.extend(o.iter().map(|&v| v as f32));
+            let a = &self.action[t * 2..t * 2 + 2];
+            let [x, y] = m.point([a[0] as f64, a[1] as f64]);
+            actions.extend([x as f32, y as f32]);
+        }
+        Ok(Episodes::new(
+            20,
+            2,
+            obs,
+            actions,
+            self.episode_ends.clone(),
+        )?)
     }
 
     /// An episode buffer with keypoint observations (20) and actions (2), for training.

@@ -78,6 +78,26 @@ pub fn split_episodes(n: usize, val_fraction: f64, seed: u64) -> (Vec<usize>, Ve
     (train, val)
 }
 
+/// Split the episodes of `episodes` into (train, validation) by the recorded episode each comes
+/// from: the recorded episodes are split as [`split_episodes`] splits them, an augmented copy
+/// ([`Episodes::with_copies`]) goes wherever its origin goes, and validation keeps only
+/// recorded episodes, so its loss compares across runs with and without copies. Without
+/// copies this is [`split_episodes`] itself.
+pub fn split_by_origin(
+    episodes: &Episodes,
+    val_fraction: f64,
+    seed: u64,
+) -> (Vec<usize>, Vec<usize>) {
+    let n = episodes.num_episodes();
+    let recorded: Vec<usize> = (0..n).filter(|&i| episodes.is_recorded(i)).collect();
+    let (_, val) = split_episodes(recorded.len(), val_fraction, seed);
+    let val: Vec<usize> = val.iter().map(|&k| recorded[k]).collect();
+    let train = (0..n)
+        .filter(|&i| val.binary_search(&episodes.origin[i]).is_err())
+        .collect();
+    (train, val)
+}
+
 impl<'a> WindowDataset<'a> {
     /// Index the windows of the episodes `ids`.
     pub fn new(
@@ -203,6 +223,34 @@ mod tests {
             ..long
         };
         assert!(WindowDataset::new(&eps, &[0], too_long).is_err());
+    }
+
+    #[test]
+    fn copies_follow_their_origin_in_the_split() {
+        // 50 one-step episodes and a copy of each (episode 50 + i copies episode i).
+        let plain =
+            |v: f32| Episodes::new(1, 1, vec![v; 50], vec![v; 50], (1..=50).collect()).unwrap();
+        let e = plain(0.0).with_copies(plain(1.0)).unwrap();
+        assert_eq!(e.num_episodes(), 100);
+        assert_eq!((e.origin[3], e.origin[53]), (3, 3));
+        assert!(e.is_recorded(3) && !e.is_recorded(53));
+        let (train, val) = split_by_origin(&e, 0.1, 7);
+        // Validation: the recorded episodes split_episodes holds out, and no copy.
+        assert_eq!(val, split_episodes(50, 0.1, 7).1);
+        assert_eq!(val.len(), 5);
+        for &v in &val {
+            assert!(
+                !train.contains(&v) && !train.contains(&(v + 50)),
+                "{v} leaks"
+            );
+        }
+        assert_eq!(train.len(), 90);
+        // Without copies it is split_episodes.
+        let (t, v) = split_by_origin(&plain(0.0), 0.1, 7);
+        assert_eq!((t, v), split_episodes(50, 0.1, 7));
+        // Copies must match the buffer's episodes.
+        let short = Episodes::new(1, 1, vec![0.0; 2], vec![0.0; 2], vec![1, 2]).unwrap();
+        assert!(plain(0.0).with_copies(short).is_err());
     }
 
     #[test]

@@ -129,3 +129,82 @@ fn replay_of_a_subset_meets_the_acceptance_bounds() {
     assert!(p90 <= 2.0, "p90 {p90}");
     assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
 }
+
+/// The reference goal pose.
+fn goal() -> ipso_envs::pusht::Pose {
+    let [x, y, a] = PushTParams::default().goal_pose;
+    ipso_envs::pusht::Pose::new(x, y, a)
+}
+
+#[test]
+#[ignore = "needs the PushT dataset: set IPSO_DATA_DIR"]
+fn mirrored_demonstrations_follow_the_stored_keypoint_convention_and_replay_in_the_port() {
+    use ipso_envs::pusht::keypoints::{keypoint_obs, pose_from_obs};
+    use ipso_envs::pusht::mirror::Mirror;
+    let ds = PushTDataset::load(&real_store(), false).unwrap();
+    // The stored keypoints are those of the stored block pose, so keypoints recomputed for a
+    // mirrored pose are what the dataset would have stored for it.
+    let mut errs = Vec::new();
+    for t in (0..ds.len()).step_by(7) {
+        let s: [f64; 5] = std::array::from_fn(|k| ds.state[t * 5 + k] as f64);
+        let o = keypoint_obs(&ipso_envs::pusht::Pose::new(s[2], s[3], s[4]), [s[0], s[1]]);
+        let stored = ds.keypoint_obs(t);
+        for (a, b) in o.chunks_exact(2).zip(stored.chunks_exact(2)) {
+            errs.push((a[0] - b[0] as f64).hypot(a[1] - b[1] as f64));
+        }
+    }
+    errs.sort_by(f64::total_cmp);
+    let (median, p99, worst) = (
+        errs[errs.len() / 2],
+        errs[errs.len() * 99 / 100],
+        errs[errs.len() - 1],
+    );
+    println!("stored vs recomputed keypoints: median {median:.4} px, p99 {p99:.4}, max {worst:.4}");
+    assert!(
+        median < 0.01 && p99 < 0.1,
+        "stored keypoints differ: {median}, {p99} px"
+    );
+    let mirrored = ds.mirrored_keypoint_episodes(&goal()).unwrap();
+    let plain = ds.to_keypoint_episodes().unwrap();
+    assert_eq!(mirrored.episode_ends, plain.episode_ends);
+    let m = Mirror::about_goal(&goal());
+    let mut env = PushT::new(PushTParams::default());
+    let stats: Vec<_> = (0..ds.num_episodes())
+        .step_by(5)
+        .map(|i| {
+            let r = ds.episode_range(i).unwrap();
+            let states: Vec<[f64; 5]> = r
+                .clone()
+                .map(|t| {
+                    let o: Vec<f64> = mirrored.obs[t * 20..t * 20 + 20]
+                        .iter()
+                        .map(|&v| v as f64)
+                        .collect();
+                    let (pose, agent) = pose_from_obs(&o);
+                    [agent[0], agent[1], pose.x, pose.y, pose.angle]
+                })
+                .collect();
+            // The mirrored observation is the mirror image of the recorded state.
+            let s0: [f64; 5] = std::array::from_fn(|k| ds.state[r.start * 5 + k] as f64);
+            let want = m.pose(&ipso_envs::pusht::Pose::new(s0[2], s0[3], s0[4]));
+            assert!((states[0][2] - want.x).hypot(states[0][3] - want.y) < 1e-3);
+            let actions: Vec<[f64; 2]> = r
+                .map(|t| {
+                    let a = &mirrored.actions[t * 2..t * 2 + 2];
+                    [a[0] as f64, a[1] as f64]
+                })
+                .collect();
+            replay(&mut env, &states, &actions, |_| {}).unwrap()
+        })
+        .collect();
+    // The mirror images of the demonstrations replay in the port within the bounds the
+    // recorded ones meet (median 1 px, p90 2 px of largest block error per episode).
+    let (median, p90, cov_ok) = summarize(&stats, 0.05);
+    println!(
+        "{} mirrored episodes: median {median:.3} px, p90 {p90:.3} px, coverage ok {cov_ok:.3}",
+        stats.len()
+    );
+    assert!(median <= 1.0, "median {median}");
+    assert!(p90 <= 2.0, "p90 {p90}");
+    assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
+}

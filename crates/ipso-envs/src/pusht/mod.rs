@@ -7,6 +7,7 @@
 pub mod coverage;
 pub mod env;
 pub mod keypoints;
+pub mod mirror;
 pub mod obstacle;
 pub mod params;
 pub mod render;

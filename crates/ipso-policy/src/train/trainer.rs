@@ -20,7 +20,7 @@ use crate::unet::{ConditionalUnet1d, NamedTensor, reset_parameters};
 use burn::tensor::{Device, Tensor, TensorData};
 use ipso_data::episodes::Episodes;
 use ipso_data::normalizer::MinMaxNormalizer;
-use ipso_data::windows::{WindowDataset, split_episodes};
+use ipso_data::windows::{WindowDataset, split_by_origin};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -75,8 +75,7 @@ impl<'a> Trainer<'a> {
         unet_cfg.validate().map_err(PolicyError::Config)?;
         let schedule = NoiseSchedule::new(cfg.schedule.clone()).map_err(PolicyError::Config)?;
         let spec = cfg.window_spec();
-        let (train_ids, val_ids) =
-            split_episodes(episodes.num_episodes(), cfg.val_fraction, cfg.seed);
+        let (train_ids, val_ids) = split_by_origin(episodes, cfg.val_fraction, cfg.seed);
         let train = WindowDataset::new(episodes, &train_ids, spec)?;
         let val = if val_ids.is_empty() {
             None
