@@ -5,9 +5,9 @@
 //!
 //! `cargo run --release -p ipso-eval --example pusht_trace -- TRIAL [SEED] [POLICY_DIR]
 //! [VARIANTS] [VARIANT_STD]` (defaults: seed 5, `models/pusht`, no policy-sample variants).
-//! In place of VARIANTS, a `.json` file of IPSO settings (keys of `IpsoConfig`, over PushT's
-//! defaults) sets everything; a `C` after the plan mark shows a call that leaves IPSO
-//! committed to a redirected target (`commit_replans`).
+//! In place of VARIANTS, a methods file (`.toml`, as `ipso eval --methods` reads: its `[ipso]`
+//! table over PushT's defaults) sets everything; a `C` after the plan mark shows a call that
+//! leaves IPSO committed to a redirected target (`commit_replans`).
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::coverage::coverage;
@@ -30,8 +30,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .parse()?;
     let seed: u64 = args.get(2).map_or(Ok(5), |s| s.parse())?;
     let dir = args.get(3).map_or("models/pusht", String::as_str);
-    let cfg = match args.get(4).filter(|a| a.ends_with(".json")) {
-        Some(path) => settings_from_json(path)?,
+    let cfg = match args.get(4).filter(|a| a.ends_with(".toml")) {
+        Some(path) => settings_from_methods(path)?,
         None => {
             let mut cfg = IpsoConfig::pusht();
             cfg.policy_variants = args.get(4).map_or(Ok(0), |s| s.parse())?;
@@ -105,14 +105,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// PushT's IPSO defaults with the keys of a JSON object file laid over them.
-fn settings_from_json(path: &str) -> Result<IpsoConfig, Box<dyn std::error::Error>> {
+/// PushT's IPSO defaults with the `[ipso]` table of a methods file laid over them.
+fn settings_from_methods(path: &str) -> Result<IpsoConfig, Box<dyn std::error::Error>> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
-    let over: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
+    let file: toml::Table = toml::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
+    let table = file.get("ipso").ok_or(format!("{path}: no [ipso] table"))?;
+    let over = serde_json::to_value(table)?;
     let mut merged = serde_json::to_value(IpsoConfig::pusht())?;
     let (Some(m), Some(o)) = (merged.as_object_mut(), over.as_object()) else {
-        return Err(format!("{path}: expected a JSON object of IPSO settings").into());
+        return Err(format!("{path}: [ipso] must be a table of IPSO settings").into());
     };
     m.extend(o.clone());
     Ok(serde_json::from_value(merged).map_err(|e| format!("{path}: {e}"))?)
