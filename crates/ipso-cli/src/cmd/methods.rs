@@ -175,6 +175,16 @@ impl MethodArgs {
             m.ipso.variant_std = v;
         }
         m.validate()?;
+        if task == Task::PushT
+            && m.ipso.redirected_samples > 0
+            && m.ipso.redirect_distances == IpsoConfig::default().redirect_distances
+        {
+            bail!(
+                "ipso.redirect_distances: PushT shifts its observations by these distances in \
+                 pixels; set them (e.g. [60.0, 120.0]), the default {:?} is in maze cells",
+                m.ipso.redirect_distances
+            );
+        }
         Ok(m)
     }
 }
@@ -231,6 +241,14 @@ mod tests {
             (0.4, 0.0)
         );
         assert_eq!((m.ipso.redirected_samples, m.ipso.commit_replans), (16, 3));
+        // PushT's redirects need distances in pixels, not the maze's default cells.
+        let cells = MethodArgs {
+            redirected_samples: Some(8),
+            ..Default::default()
+        };
+        let err = cells.resolve(Task::PushT).unwrap_err().to_string();
+        assert!(err.contains("ipso.redirect_distances"), "{err}");
+        assert!(cells.resolve(Task::Maze).is_ok());
         // Another task keeps its own defaults under the same file.
         let p = MethodArgs {
             methods: args.methods.clone(),
