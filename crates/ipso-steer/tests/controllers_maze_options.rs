@@ -277,3 +277,34 @@ fn a_picked_sample_is_the_medoid_or_the_best_aligned_of_the_draws() {
     let draws = p.sample(&o, 8, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
     assert_eq!(d.samples[0], draws[..per]);
 }
+
+#[test]
+fn plan_steps_cut_only_planned_sequences_and_are_bounded_by_the_policy() {
+    let p = policy();
+    let (agent, goal, cell) = CASES[0];
+    let o = obs(agent, goal);
+    let state = [agent[0] as f64, agent[1] as f64];
+    let full = ipso_decide(&p, &cost(&[cell]), &IpsoConfig::default(), &o, state, 3);
+    assert!(full.planned, "the obstacle ahead makes IPSO plan");
+    assert_eq!(full.actions.len(), 8 * 2);
+    let cut_cfg = IpsoConfig {
+        plan_steps: 3,
+        ..IpsoConfig::default()
+    };
+    // The same plan (the option draws nothing), of which only the first 3 steps are executed.
+    let cut = ipso_decide(&p, &cost(&[cell]), &cut_cfg, &o, state, 3);
+    assert!(cut.planned);
+    assert_eq!(cut.actions, full.actions[..3 * 2]);
+    // A call that follows the policy still executes all of its action steps.
+    let free = ipso_decide(&p, &cost(&[]), &cut_cfg, &o, state, 3);
+    assert!(!free.planned);
+    assert_eq!(free.actions.len(), 8 * 2);
+    let too_many = IpsoConfig {
+        plan_steps: 9,
+        ..IpsoConfig::default()
+    };
+    let err = IpsoController::new(p.clone(), cost(&[]), too_many, Objective::Ipso)
+        .err()
+        .unwrap();
+    assert!(err.contains("ipso.plan_steps"), "{err}");
+}

@@ -87,6 +87,11 @@ pub struct IpsoConfig {
     /// written when 0.
     #[serde(skip_serializing_if = "crate::is_zero")]
     pub switch_steps: usize,
+    /// Steps of a planned sequence executed before the next replan, at most the policy's
+    /// `action_steps`: fewer hand control back to the policy sooner after a detour. 0
+    /// (default): the policy's `action_steps`, as for its own samples. Not written when 0.
+    #[serde(skip_serializing_if = "crate::is_zero")]
+    pub plan_steps: usize,
     /// Pull the radial proposals towards the policy before scoring them: noise each to this
     /// level (a fraction of the training steps) and denoise it with the policy
     /// (SDEdit-style). 0 (default): off, the proposals of the reference method.
@@ -152,6 +157,7 @@ impl Default for IpsoConfig {
             free_draws: false,
             lazy_draws: false,
             switch_steps: 0,
+            plan_steps: 0,
             project_level: 0.0,
             project_plan_level: 0.0,
         }

@@ -67,6 +67,14 @@ impl<C: TaskCost> IpsoController<C> {
     ) -> Result<Self, String> {
         cfg.validate()?;
         crate::check(
+            cfg.plan_steps <= policy.meta.action_steps,
+            "ipso.plan_steps",
+            &format!(
+                "must be at most the policy's action_steps ({}), or 0 for all of them",
+                policy.meta.action_steps
+            ),
+        )?;
+        crate::check(
             cfg.redirected_samples == 0 || cost.redirects(),
             "ipso.redirected_samples",
             "this task has no target in its observation to redirect (use 0)",
@@ -87,7 +95,23 @@ impl<C: TaskCost> IpsoController<C> {
         let p = &self.policy;
         self.last_plan
             .as_ref()
-            .map(|l| shift_plan(l, p.action_dim(), p.meta.action_steps))
+            .map(|l| shift_plan(l, p.action_dim(), self.plan_steps()))
+    }
+
+    /// Steps of a planned sequence that a call executes (`plan_steps`, or all of the
+    /// policy's `action_steps`).
+    fn plan_steps(&self) -> usize {
+        match self.cfg.plan_steps {
+            0 => self.policy.meta.action_steps,
+            k => k,
+        }
+    }
+
+    /// The executed part of a planned sequence (raw): its first [`Self::plan_steps`] steps
+    /// from the first executed one.
+    fn planned_actions(&self, plan: &[f32]) -> Vec<f32> {
+        let n = self.plan_steps() * self.policy.action_dim();
+        executed_slice(&self.policy, plan)[..n].to_vec()
     }
 
     /// The committed redirected observation history and the replans it may still be followed
@@ -305,7 +329,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         if self.objective == Objective::PlannerOnly {
             let (best, _) = self.plan(&mut ctx, &[])?;
             return Ok(Decision {
-                actions: executed_slice(&p, &best).to_vec(),
+                actions: self.planned_actions(&best),
                 samples: vec![best],
                 planned: true,
             });
@@ -349,7 +373,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
             self.last_plan = Some(best.clone());
         }
         Ok(Decision {
-            actions: executed_slice(&p, &best).to_vec(),
+            actions: self.planned_actions(&best),
             samples: vec![first, best],
             planned: true,
         })
