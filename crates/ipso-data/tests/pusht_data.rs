@@ -130,12 +130,6 @@ fn replay_of_a_subset_meets_the_acceptance_bounds() {
     assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
 }
 
-/// The reference goal pose.
-fn goal() -> ipso_envs::pusht::Pose {
-    let [x, y, a] = PushTParams::default().goal_pose;
-    ipso_envs::pusht::Pose::new(x, y, a)
-}
-
 #[test]
 #[ignore = "needs the PushT dataset: set IPSO_DATA_DIR"]
 fn mirrored_demonstrations_follow_the_stored_keypoint_convention_and_replay_in_the_port() {
@@ -164,10 +158,12 @@ fn mirrored_demonstrations_follow_the_stored_keypoint_convention_and_replay_in_t
         median < 0.01 && p99 < 0.1,
         "stored keypoints differ: {median}, {p99} px"
     );
-    let mirrored = ds.mirrored_keypoint_episodes(&goal()).unwrap();
+    let mirrored = ds
+        .mirrored_keypoint_episodes(&PushTParams::default().goal())
+        .unwrap();
     let plain = ds.to_keypoint_episodes().unwrap();
     assert_eq!(mirrored.episode_ends, plain.episode_ends);
-    let m = Mirror::about_goal(&goal());
+    let m = Mirror::about_goal(&PushTParams::default().goal());
     let mut env = PushT::new(PushTParams::default());
     let stats: Vec<_> = (0..ds.num_episodes())
         .step_by(5)

@@ -88,7 +88,7 @@ fn out_of_range_seed_is_an_error() {
 fn coverage_at_the_goal_pose_is_one() {
     let r = reference();
     let p = PushTParams::default();
-    let goal = Pose::new(p.goal_pose[0], p.goal_pose[1], p.goal_pose[2]);
+    let goal = p.goal();
     let want = r["coverage_at_goal"].as_f64().unwrap();
     assert!((coverage(&goal, &goal) - want).abs() < 1e-12);
     // Hand-computed: shifting the block 10 px along the goal's crossbar axis leaves
@@ -157,11 +157,7 @@ fn scripted_agent_trajectories_match_and_block_errors_are_reported() {
 fn renders_match_the_reference_pngs() {
     let r = reference();
     let params = PushTParams::default();
-    let goal = Pose::new(
-        params.goal_pose[0],
-        params.goal_pose[1],
-        params.goal_pose[2],
-    );
+    let goal = params.goal();
     let mut worst: f64 = 0.0;
     for case in r["cases"].as_array().unwrap() {
         let seed = case["seed"].as_u64().unwrap();

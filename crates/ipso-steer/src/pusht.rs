@@ -11,7 +11,7 @@
 use crate::maze::EnvCost;
 use ipso_dynamics::DynamicsModel;
 use ipso_envs::pusht::Obstacle;
-use ipso_envs::pusht::keypoints::pose_from_obs;
+use ipso_envs::pusht::keypoints::{KEYPOINT_OBS_DIM, pose_from_obs};
 use ipso_envs::pusht::obstacle::t_signed_distance;
 
 /// The environment cost of PushT with run-time obstacles, over a planning model `D` whose
@@ -145,7 +145,7 @@ impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost
         use rand::Rng;
         if distances.is_empty()
             || obs_history.is_empty()
-            || !obs_history.len().is_multiple_of(OBS_W)
+            || !obs_history.len().is_multiple_of(KEYPOINT_OBS_DIM)
         {
             return Vec::new();
         }
@@ -184,9 +184,6 @@ impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost
     }
 }
 
-/// Width of one keypoint observation: 9 block keypoints and the agent, (x, y) each.
-const OBS_W: usize = 20;
-
 /// Redirected observations keep every point within this range of both coordinates (px): the
 /// 512-px workspace less a border.
 const SHIFT_BOUNDS: (f64, f64) = (20.0, 492.0);
@@ -213,7 +210,7 @@ fn shift_limit(history: &[f32], u: [f64; 2], r: f64) -> f64 {
     s.max(0.0)
 }
 
-/// `history` (steps of [`OBS_W`] px values) with every point moved by `d`.
+/// `history` (steps of [`KEYPOINT_OBS_DIM`] px values) with every point moved by `d`.
 fn shifted(history: &[f32], d: [f64; 2]) -> Vec<f32> {
     history
         .chunks_exact(2)
@@ -225,12 +222,14 @@ fn shifted(history: &[f32], d: [f64; 2]) -> Vec<f32> {
 /// both are histories of the same whole number of observations.
 fn redirect_offset(real: &[f32], redirected: &[f32]) -> Option<[f64; 2]> {
     let n = real.len();
-    (n >= OBS_W && n.is_multiple_of(OBS_W) && redirected.len() == n).then(|| {
-        [
-            (redirected[n - 2] - real[n - 2]) as f64,
-            (redirected[n - 1] - real[n - 1]) as f64,
-        ]
-    })
+    (n >= KEYPOINT_OBS_DIM && n.is_multiple_of(KEYPOINT_OBS_DIM) && redirected.len() == n).then(
+        || {
+            [
+                (redirected[n - 2] - real[n - 2]) as f64,
+                (redirected[n - 1] - real[n - 1]) as f64,
+            ]
+        },
+    )
 }
 
 #[cfg(test)]

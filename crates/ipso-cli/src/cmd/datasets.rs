@@ -41,8 +41,7 @@ pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
             if !spec.mirror {
                 return Ok(episodes);
             }
-            let [x, y, angle] = ipso_envs::pusht::PushTParams::default().goal_pose;
-            let goal = ipso_envs::pusht::Pose::new(x, y, angle);
+            let goal = ipso_envs::pusht::PushTParams::default().goal();
             let mirrored = ds.mirrored_keypoint_episodes(&goal).with_context(bad)?;
             episodes.with_copies(mirrored).with_context(bad)
         }

@@ -172,11 +172,7 @@ fn run_fixture(a: ReplayFixtureArgs) -> Result<()> {
         serde_json::from_str(&text).with_context(|| format!("parsing {}", a.fixture.display()))?;
     let dir = a.fixture.parent().map(PathBuf::from).unwrap_or_default();
     let params = PushTParams::default();
-    let goal = Pose::new(
-        params.goal_pose[0],
-        params.goal_pose[1],
-        params.goal_pose[2],
-    );
+    let goal = params.goal();
     let mut env = PushT::new(params.clone());
     let cases = r["cases"].as_array().context("fixture has no cases")?;
     let mut rows = Vec::new();

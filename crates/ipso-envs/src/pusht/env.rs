@@ -67,11 +67,7 @@ pub struct PushT {
 impl PushT {
     /// A new environment (at the state of seed 0 until the first reset).
     pub fn new(params: PushTParams) -> Self {
-        let goal = Pose::new(
-            params.goal_pose[0],
-            params.goal_pose[1],
-            params.goal_pose[2],
-        );
+        let goal = params.goal();
         let world = World::new(&params, [256.0, 400.0], Pose::new(256.0, 300.0, 0.0));
         let mut env = Self {
             params,

@@ -57,18 +57,13 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    fn reference_goal() -> Pose {
-        let [x, y, a] = PushTParams::default().goal_pose;
-        Pose::new(x, y, a)
-    }
-
     fn close(a: P2, b: P2) -> bool {
         (a[0] - b[0]).hypot(a[1] - b[1]) < 1e-9
     }
 
     #[test]
     fn the_reference_mirror_is_the_anti_diagonal_and_keeps_the_goal() {
-        let goal = reference_goal();
+        let goal = PushTParams::default().goal();
         let m = Mirror::about_goal(&goal);
         for p in [[0.0, 0.0], [100.0, 30.0], [512.0, 7.0], [256.0, 256.0]] {
             assert!(close(m.point(p), [512.0 - p[1], 512.0 - p[0]]), "{p:?}");
@@ -81,7 +76,7 @@ mod tests {
 
     #[test]
     fn a_mirrored_block_covers_the_mirror_image_with_the_same_coverage() {
-        let goal = reference_goal();
+        let goal = PushTParams::default().goal();
         let m = Mirror::about_goal(&goal);
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         for _ in 0..50 {

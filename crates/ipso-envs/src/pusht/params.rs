@@ -1,5 +1,7 @@
 //! `PushTParams`: every number of the PushT task, defaulting to the reference environment's.
 
+use super::shape::Pose;
+
 /// Parameters of the PushT task. `Default` gives the reference (gym-pusht / pymunk) values;
 /// units are pixels, seconds and radians, y pointing down.
 #[derive(Debug, Clone, PartialEq)]
@@ -68,6 +70,14 @@ impl Default for ContactParams {
             stabilization_iterations: 1,
             prediction_distance: 0.0,
         }
+    }
+}
+
+impl PushTParams {
+    /// The goal pose of the T (`goal_pose` as a [`Pose`]).
+    pub fn goal(&self) -> Pose {
+        let [x, y, angle] = self.goal_pose;
+        Pose::new(x, y, angle)
     }
 }
 
