@@ -41,7 +41,7 @@ fn clearances(o: &Obstacle, obs: &[f64], agent_radius: f64) -> (f64, f64) {
 impl<D: DynamicsModel> PushTObstacleCost<D> {
     /// Costs of predicted keypoint observations (N, H, 20), one per sequence.
     pub fn cost_of_predictions(&self, predicted: &[f64], horizon: usize) -> Vec<EnvCost> {
-        let w = 20;
+        let w = KEYPOINT_OBS_DIM;
         predicted
             .chunks_exact(horizon * w)
             .map(|traj| {
@@ -76,7 +76,7 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
     ) -> Vec<EnvCost> {
         assert_eq!(
             self.dynamics.predicted_dim(),
-            20,
+            KEYPOINT_OBS_DIM,
             "PushT G needs keypoint predictions"
         );
         let tail: Vec<f32> = raw
@@ -119,7 +119,8 @@ impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost
         rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Vec<Vec<f32>> {
         // The agent is the last two values of the current observation.
-        let agent = [plan_state[2 * 20 - 2], plan_state[2 * 20 - 1]];
+        let w = KEYPOINT_OBS_DIM;
+        let agent = [plan_state[2 * w - 2], plan_state[2 * w - 1]];
         crate::cost::radial_targets(agent, spec, horizon, rng)
     }
 
