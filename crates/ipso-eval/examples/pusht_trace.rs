@@ -7,7 +7,9 @@
 //! [VARIANTS] [VARIANT_STD]` (defaults: seed 5, `models/pusht`, no policy-sample variants).
 //! In place of VARIANTS, a methods file (`.toml`, as `ipso eval --methods` reads: its `[ipso]`
 //! table over PushT's defaults) sets everything; a `C` after the plan mark shows a call that
-//! leaves IPSO committed to a redirected target (`commit_replans`).
+//! leaves IPSO committed to a redirected target (`commit_replans`). In place of VARIANTS,
+//! `policy` runs the policy alone on the same reset without an obstacle; its lines then show
+//! how far the agent travels during the call's chunk (px) in place of the clearances.
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::coverage::coverage;
@@ -30,6 +32,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .parse()?;
     let seed: u64 = args.get(2).map_or(Ok(5), |s| s.parse())?;
     let dir = args.get(3).map_or("models/pusht", String::as_str);
+    if args.get(4).map(String::as_str) == Some("policy") {
+        return trace_policy(index, seed, dir);
+    }
     let cfg = match args.get(4).filter(|a| a.ends_with(".toml")) {
         Some(path) => settings_from_methods(path)?,
         None => {
@@ -101,6 +106,50 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "success {} reason {:?} steps {} planned {} max coverage {:.3}",
         rec.success, rec.reason, rec.steps, rec.planner_calls, rec.max_coverage
+    );
+    Ok(())
+}
+
+/// The policy alone on trial `index` of `seed` without an obstacle, one line per call.
+fn trace_policy(index: usize, seed: u64, dir: &str) -> Result<(), Box<dyn std::error::Error>> {
+    let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir))?);
+    let trials = make_pusht_trials(index + 1, seed, EnvSeeds::Random, None)?;
+    let mut ctrl = ipso_steer::PolicyController::new(policy.clone());
+    let mut env = PushT::new(PushTParams::default());
+    let goal = env.goal();
+    let opts = PushTRunOptions {
+        obs_steps: policy.meta.obs_steps,
+        seed,
+        keep_scenes: true,
+    };
+    let (rec, trace) = run_pusht_trial(&mut env, &trials[index], &mut ctrl, &opts)?;
+    println!("trial {index} of seed {seed}, policy alone, no obstacle");
+    println!("step agent(x, y) block(x, y, angle) coverage agent-travel");
+    let every = policy.meta.action_steps;
+    for k in 0..trace.replans.len() {
+        let Some(s) = trace.scenes.get(k * every) else {
+            break;
+        };
+        let end = ((k + 1) * every).min(trace.scenes.len() - 1);
+        let travel: f64 = trace.scenes[k * every..=end]
+            .windows(2)
+            .map(|w| (w[1].agent[0] - w[0].agent[0]).hypot(w[1].agent[1] - w[0].agent[1]))
+            .sum();
+        println!(
+            "{:4} ({:5.1}, {:5.1}) ({:5.1}, {:5.1}, {:5.2}) {:.3} {:6.1}",
+            k * every,
+            s.agent[0],
+            s.agent[1],
+            s.block.x,
+            s.block.y,
+            s.block.angle,
+            coverage(&s.block, &goal),
+            travel
+        );
+    }
+    println!(
+        "success {} reason {:?} steps {} max coverage {:.3}",
+        rec.success, rec.reason, rec.steps, rec.max_coverage
     );
     Ok(())
 }
