@@ -14,8 +14,9 @@
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::coverage::coverage;
 use ipso_envs::pusht::obstacle::t_signed_distance;
+use ipso_envs::pusht::shape::Pose;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
-use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial};
+use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, SceneState, make_pusht_trials, run_pusht_trial};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller, Decision};
@@ -85,7 +86,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let agent_gap = obstacle.signed_distance(s.agent) - params.agent_radius;
         let block_gap = t_signed_distance(obstacle.center, &s.block) - obstacle.radius;
         println!(
-            "{:4} {}{} ({:5.1}, {:5.1}) ({:5.1}, {:5.1}, {:5.2}) {:.3} ({:6.1}, {:6.1})",
+            "{:4} {}{} {} ({:6.1}, {:6.1})",
             k * every,
             if call.planned { "P" } else { "." },
             if ctrl.committed.get(k) == Some(&true) {
@@ -93,12 +94,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             } else {
                 " "
             },
-            s.agent[0],
-            s.agent[1],
-            s.block.x,
-            s.block.y,
-            s.block.angle,
-            coverage(&s.block, &goal),
+            scene_columns(s, &goal),
             agent_gap,
             block_gap
         );
@@ -135,23 +131,27 @@ fn trace_policy(index: usize, seed: u64, dir: &str) -> Result<(), Box<dyn std::e
             .windows(2)
             .map(|w| (w[1].agent[0] - w[0].agent[0]).hypot(w[1].agent[1] - w[0].agent[1]))
             .sum();
-        println!(
-            "{:4} ({:5.1}, {:5.1}) ({:5.1}, {:5.1}, {:5.2}) {:.3} {:6.1}",
-            k * every,
-            s.agent[0],
-            s.agent[1],
-            s.block.x,
-            s.block.y,
-            s.block.angle,
-            coverage(&s.block, &goal),
-            travel
-        );
+        println!("{:4} {} {travel:6.1}", k * every, scene_columns(s, &goal));
     }
     println!(
         "success {} reason {:?} steps {} max coverage {:.3}",
         rec.success, rec.reason, rec.steps, rec.max_coverage
     );
     Ok(())
+}
+
+/// The agent (x, y), the block (x, y, angle) and the coverage of one scene, as the trace prints
+/// them.
+fn scene_columns(s: &SceneState, goal: &Pose) -> String {
+    format!(
+        "({:5.1}, {:5.1}) ({:5.1}, {:5.1}, {:5.2}) {:.3}",
+        s.agent[0],
+        s.agent[1],
+        s.block.x,
+        s.block.y,
+        s.block.angle,
+        coverage(&s.block, goal)
+    )
 }
 
 /// PushT's IPSO defaults with the `[ipso]` table of a methods file laid over them.
