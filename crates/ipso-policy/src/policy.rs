@@ -156,6 +156,15 @@ impl DiffusionPolicy {
         Ok(self)
     }
 
+    /// The same policy executing `steps` of each sampled sequence per call instead of its own
+    /// `action_steps` (a control setting: the weights do not depend on it). Refused outside
+    /// 1..=(horizon − obs_steps + 1).
+    pub fn with_action_steps(mut self, steps: usize) -> Result<Self> {
+        self.meta.action_steps = steps;
+        self.meta.validate()?;
+        Ok(self)
+    }
+
     /// The same policy drawing its samples with `sampler` (an inference setting, like
     /// [`Self::with_ddim_steps`]).
     pub fn with_sampler(mut self, sampler: Sampler) -> Self {

@@ -2,7 +2,7 @@
 //! of walls more often; warm start carries a plan over only after planning; a chosen
 //! redirected target is followed for the committed replans; settings a task cannot serve are
 //! refused when the controller is built; a replan can pick the medoid or the best-aligned of
-//! its policy draws.
+//! its policy draws; IPSO can execute fewer steps per call than the policy.
 
 mod common;
 
@@ -307,4 +307,56 @@ fn plan_steps_cut_only_planned_sequences_and_are_bounded_by_the_policy() {
         .err()
         .unwrap();
     assert!(err.contains("ipso.plan_steps"), "{err}");
+}
+
+#[test]
+fn action_steps_shorten_every_call_and_are_bounded_by_the_horizon() {
+    let p = policy();
+    let (agent, goal, cell) = CASES[0];
+    let o = obs(agent, goal);
+    let state = [agent[0] as f64, agent[1] as f64];
+    let short = IpsoConfig {
+        action_steps: 4,
+        ..IpsoConfig::default()
+    };
+    // A planned call: the same plan as with the policy's 8 steps, of which 4 are executed.
+    let full = ipso_decide(&p, &cost(&[cell]), &IpsoConfig::default(), &o, state, 3);
+    let cut = ipso_decide(&p, &cost(&[cell]), &short, &o, state, 3);
+    assert!(
+        full.planned && cut.planned,
+        "the obstacle ahead makes IPSO plan"
+    );
+    assert_eq!(cut.actions, full.actions[..4 * 2]);
+    // A call that follows the policy executes 4 steps of the same draw too.
+    let free_full = ipso_decide(&p, &cost(&[]), &IpsoConfig::default(), &o, state, 3);
+    let free = ipso_decide(&p, &cost(&[]), &short, &o, state, 3);
+    assert!(!free.planned);
+    assert_eq!(free.samples[0], free_full.samples[0]);
+    assert_eq!(free.actions, free_full.actions[..4 * 2]);
+    // The caller's policy keeps its own setting.
+    assert_eq!(p.meta.action_steps, 8);
+    // Horizon 32 with 2 observation steps leaves room for at most 31 executed steps.
+    let err = |k: usize| {
+        let cfg = IpsoConfig {
+            action_steps: k,
+            ..IpsoConfig::default()
+        };
+        IpsoController::new(p.clone(), cost(&[]), cfg, Objective::Ipso).err()
+    };
+    assert!(err(31).is_none());
+    let msg = err(32).expect("32 steps do not fit");
+    assert!(
+        msg.contains("ipso.action_steps") && msg.contains("31"),
+        "{msg}"
+    );
+    // plan_steps is bounded by the steps executed, not by the policy's own.
+    let both = IpsoConfig {
+        action_steps: 4,
+        plan_steps: 6,
+        ..IpsoConfig::default()
+    };
+    let msg = IpsoController::new(p.clone(), cost(&[]), both, Objective::Ipso)
+        .err()
+        .expect("plan_steps 6 > action_steps 4");
+    assert!(msg.contains("ipso.plan_steps"), "{msg}");
 }

@@ -127,6 +127,10 @@ pub struct MethodArgs {
     /// target; 0: off).
     #[arg(long)]
     pub commit_replans: Option<usize>,
+    /// Override IPSO's `action_steps` (steps every IPSO call executes before the next replan;
+    /// 0: the policy's own).
+    #[arg(long)]
+    pub ipso_action_steps: Option<usize>,
     /// Override IPSO's `policy_variants` (random-walk copies of each policy sample join the
     /// proposals; 0: off).
     #[arg(long)]
@@ -167,6 +171,9 @@ impl MethodArgs {
         }
         if let Some(n) = self.commit_replans {
             m.ipso.commit_replans = n;
+        }
+        if let Some(n) = self.ipso_action_steps {
+            m.ipso.action_steps = n;
         }
         if let Some(n) = self.policy_variants {
             m.ipso.policy_variants = n;
@@ -226,6 +233,7 @@ mod tests {
             project_level: Some(0.4),
             redirected_samples: Some(16),
             commit_replans: Some(3),
+            ipso_action_steps: Some(4),
             ..Default::default()
         };
         let m = args.resolve(Task::Maze).unwrap();
@@ -241,6 +249,7 @@ mod tests {
             (0.4, 0.0)
         );
         assert_eq!((m.ipso.redirected_samples, m.ipso.commit_replans), (16, 3));
+        assert_eq!(m.ipso.action_steps, 4);
         // PushT's redirects need distances in pixels, not the maze's default cells.
         let cells = MethodArgs {
             redirected_samples: Some(8),

@@ -1,10 +1,10 @@
 //! `ipso table maze`: the maze row of Table 1 — every method on the same seeded trials with the
 //! obstacle on the policy's path, plus the policy without obstacle — as markdown and JSON, the
-//! reference paper's row beside it, and three extra columns: IPSO with the proposals and the
+//! reference paper's row beside it, and four extra columns: IPSO with the proposals and the
 //! plan pulled towards the policy (the `project_level` options), IPSO with policy samples asked
 //! for other goals among its proposals (`redirected_samples`), and the same with a chosen
-//! redirected target followed for a few replans (`commit_replans`). Each column resumes
-//! independently.
+//! redirected target followed for a few replans (`commit_replans`), once at the policy's pace
+//! and once replanning every 2 steps (`action_steps`). Each column resumes independently.
 
 use super::eval_maze::{EvalMazeArgs, evaluate};
 use super::methods::MethodArgs;
@@ -77,6 +77,9 @@ enum Variant {
     /// [`Variant::Redirected`], and a chosen redirected target followed for 2 more replans
     /// (`configs/methods/maze_committed.toml`; chosen on seeds 7 and 8).
     Committed,
+    /// [`Variant::Committed`] replanning every 2 steps, the target followed for 16 replans
+    /// (`configs/methods/maze_committed_short.toml`; chosen on seeds 7 and 8).
+    CommittedShort,
 }
 
 impl Variant {
@@ -94,6 +97,11 @@ impl Variant {
                 s.redirected_samples = s.redirected_samples.or(Some(32));
                 s.commit_replans = s.commit_replans.or(Some(2));
             }
+            Variant::CommittedShort => {
+                s.redirected_samples = s.redirected_samples.or(Some(32));
+                s.commit_replans = s.commit_replans.or(Some(16));
+                s.ipso_action_steps = s.ipso_action_steps.or(Some(2));
+            }
         }
         s
     }
@@ -105,6 +113,7 @@ impl Variant {
             Variant::Projected => format!("{method}-projected-{obstacles}"),
             Variant::Redirected => format!("{method}-redirected-{obstacles}"),
             Variant::Committed => format!("{method}-committed-{obstacles}"),
+            Variant::CommittedShort => format!("{method}-committed-short-{obstacles}"),
         }
     }
 }
@@ -126,7 +135,7 @@ const fn paper_column(
 }
 
 /// The table's columns, left to right.
-const ROWS: [Column; 9] = [
+const ROWS: [Column; 10] = [
     paper_column("Policy", "policy", true, 17),
     paper_column("Planner", "planner", true, 1),
     paper_column("IPSO", "ipso", true, 25),
@@ -153,6 +162,13 @@ const ROWS: [Column; 9] = [
         with_obstacle: true,
         paper: None,
         variant: Variant::Committed,
+    },
+    Column {
+        name: "IPSO + committed, 2-step replans",
+        method: "ipso",
+        with_obstacle: true,
+        paper: None,
+        variant: Variant::CommittedShort,
     },
 ];
 
@@ -237,7 +253,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
         let t = TimingSummary::of(&lines);
         total += t.total_s;
         eprintln!(
-            "{:>28}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
+            "{:>32}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
             column.name,
             t.total_s,
             t.median_trial_s.unwrap_or(0.0),
@@ -248,7 +264,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
         );
         all.insert(column.name.to_string(), serde_json::to_value(&t)?);
     }
-    eprintln!("{:>28}: {total:7.1} s", "whole table");
+    eprintln!("{:>32}: {total:7.1} s", "whole table");
     all.insert("total_s".to_string(), json!(total));
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&all)?)?;
     Ok(())

@@ -87,9 +87,15 @@ pub struct IpsoConfig {
     /// written when 0.
     #[serde(skip_serializing_if = "crate::is_zero")]
     pub switch_steps: usize,
+    /// Steps of every call executed before the next replan (the policy's own draws, committed
+    /// follows and plans alike), in place of the policy's `action_steps`: fewer replan more
+    /// often, so IPSO reacts sooner to where a detour has left the agent. 0 (default): the
+    /// policy's `action_steps`. Not written when 0.
+    #[serde(skip_serializing_if = "crate::is_zero")]
+    pub action_steps: usize,
     /// Steps of a planned sequence executed before the next replan, at most the policy's
-    /// `action_steps`: fewer hand control back to the policy sooner after a detour. 0
-    /// (default): the policy's `action_steps`, as for its own samples. Not written when 0.
+    /// `action_steps` (or `action_steps` above): fewer hand control back to the policy sooner
+    /// after a detour. 0 (default): all of them, as for its own samples. Not written when 0.
     #[serde(skip_serializing_if = "crate::is_zero")]
     pub plan_steps: usize,
     /// Pull the radial proposals towards the policy before scoring them: noise each to this
@@ -157,6 +163,7 @@ impl Default for IpsoConfig {
             free_draws: false,
             lazy_draws: false,
             switch_steps: 0,
+            action_steps: 0,
             plan_steps: 0,
             project_level: 0.0,
             project_plan_level: 0.0,

@@ -66,11 +66,26 @@ impl<C: TaskCost> IpsoController<C> {
         objective: Objective,
     ) -> Result<Self, String> {
         cfg.validate()?;
+        let policy = match cfg.action_steps {
+            0 => policy,
+            k => {
+                let room = policy.horizon() + 1 - policy.meta.obs_steps;
+                crate::check(
+                    k <= room,
+                    "ipso.action_steps",
+                    &format!(
+                        "must be at most horizon − obs_steps + 1 = {room} for this policy, or 0 for its own"
+                    ),
+                )?;
+                let own = (*policy).clone().with_action_steps(k);
+                Arc::new(own.map_err(|e| format!("ipso.action_steps: {e}"))?)
+            }
+        };
         crate::check(
             cfg.plan_steps <= policy.meta.action_steps,
             "ipso.plan_steps",
             &format!(
-                "must be at most the policy's action_steps ({}), or 0 for all of them",
+                "must be at most the executed action_steps ({}), or 0 for all of them",
                 policy.meta.action_steps
             ),
         )?;
