@@ -66,20 +66,16 @@ impl<C: TaskCost> IpsoController<C> {
         objective: Objective,
     ) -> Result<Self, String> {
         cfg.validate()?;
+        // The controller's own copy of the policy executes `action_steps` per call; the
+        // policy's check names the room its horizon leaves.
         let policy = match cfg.action_steps {
             0 => policy,
-            k => {
-                let room = policy.horizon() + 1 - policy.meta.obs_steps;
-                crate::check(
-                    k <= room,
-                    "ipso.action_steps",
-                    &format!(
-                        "must be at most horizon − obs_steps + 1 = {room} for this policy, or 0 for its own"
-                    ),
-                )?;
-                let own = (*policy).clone().with_action_steps(k);
-                Arc::new(own.map_err(|e| format!("ipso.action_steps: {e}"))?)
-            }
+            k => Arc::new(
+                (*policy)
+                    .clone()
+                    .with_action_steps(k)
+                    .map_err(|e| format!("ipso.action_steps: {e}; 0 keeps the policy's own"))?,
+            ),
         };
         crate::check(
             cfg.plan_steps <= policy.meta.action_steps,
