@@ -123,6 +123,19 @@ fn bad_method_settings_and_resuming_with_other_settings() {
     assert_eq!(code, 1);
     assert!(err.contains("noise_level"), "{err}");
 
+    // IPSO's executed steps must fit the maze policy's horizon (32, 2 observation steps).
+    let ipso_base = [
+        &base[..],
+        &["--method", "ipso", "--obstacles", "policy-path"],
+    ]
+    .concat();
+    let (code, err) = ipso(&[&ipso_base[..], &["--ipso-action-steps", "40"]].concat());
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("ipso.action_steps") && err.contains("1..=31"),
+        "{err}"
+    );
+
     let out = dir.join("run");
     let out_s = out.to_str().unwrap();
     let (code, err) = ipso(&[&base[..], &["--method", "phr", "--out", out_s]].concat());
