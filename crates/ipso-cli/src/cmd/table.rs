@@ -247,13 +247,18 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
 fn report_timing(out: &Path, placement: &str) -> Result<()> {
     let mut all = serde_json::Map::new();
     let mut total = 0.0;
+    let width = ROWS
+        .iter()
+        .map(|c| c.name.chars().count())
+        .max()
+        .unwrap_or(0);
     for column in &ROWS {
         let lines: Vec<TrialTiming> =
             read_jsonl(&out.join(column.dir(placement)).join("timing.jsonl"))?;
         let t = TimingSummary::of(&lines);
         total += t.total_s;
         eprintln!(
-            "{:>32}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
+            "{:>width$}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
             column.name,
             t.total_s,
             t.median_trial_s.unwrap_or(0.0),
@@ -264,7 +269,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
         );
         all.insert(column.name.to_string(), serde_json::to_value(&t)?);
     }
-    eprintln!("{:>32}: {total:7.1} s", "whole table");
+    eprintln!("{:>width$}: {total:7.1} s", "whole table");
     all.insert("total_s".to_string(), json!(total));
     std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&all)?)?;
     Ok(())
