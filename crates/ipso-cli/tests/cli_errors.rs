@@ -135,6 +135,13 @@ fn bad_method_settings_and_resuming_with_other_settings() {
         err.contains("ipso.action_steps") && err.contains("1..=31"),
         "{err}"
     );
+    // The maze's cost reports no goal distance, so a goal weight would do nothing.
+    let (code, err) = ipso(&[&ipso_base[..], &["--w-goal", "0.01"]].concat());
+    assert_eq!(code, 1);
+    assert!(err.contains("ipso.w_goal"), "{err}");
+    let (code, err) = ipso(&[&ipso_base[..], &["--w-goal=-1"]].concat());
+    assert_eq!(code, 1);
+    assert!(err.contains("ipso.w_goal") && err.contains(">= 0"), "{err}");
 
     let out = dir.join("run");
     let out_s = out.to_str().unwrap();

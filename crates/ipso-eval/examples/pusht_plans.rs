@@ -12,6 +12,7 @@
 //! (CEM), `iterations`, `population`.
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
+use ipso_envs::pusht::keypoints::world_keypoints;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial};
 use ipso_policy::DiffusionPolicy;
@@ -189,6 +190,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             obstacles: trial.obstacle.into_iter().collect(),
             agent_radius: params.agent_radius,
             margin,
+            goal: Some(world_keypoints(&params.goal())),
         };
         let inner =
             IpsoController::new(policy.clone(), cost.clone(), cfg.clone(), Objective::Ipso)?;

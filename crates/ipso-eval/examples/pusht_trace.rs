@@ -13,6 +13,7 @@
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::coverage::coverage;
+use ipso_envs::pusht::keypoints::world_keypoints;
 use ipso_envs::pusht::obstacle::t_signed_distance;
 use ipso_envs::pusht::shape::Pose;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
@@ -60,6 +61,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         obstacles: vec![obstacle],
         agent_radius: params.agent_radius,
         margin: 10.0,
+        goal: Some(world_keypoints(&params.goal())),
     };
     let mut ctrl = Logged {
         inner: IpsoController::new(policy.clone(), cost, cfg, Objective::Ipso)?,

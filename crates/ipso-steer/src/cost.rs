@@ -83,6 +83,12 @@ pub trait TaskCost: Send + Sync {
         let _ = (obs_history, redirected, seq);
     }
 
+    /// Whether [`TaskCost::evaluate`] reports the goal distance ([`EnvCost::goal`]); false
+    /// (the default): it stays 0, and IPSO refuses `w_goal > 0`.
+    fn has_goal(&self) -> bool {
+        false
+    }
+
     /// Whether [`TaskCost::redirected_observations`] gives anything (false, the default: the
     /// task has no target to move, and IPSO refuses `redirected_samples > 0`).
     fn redirects(&self) -> bool {

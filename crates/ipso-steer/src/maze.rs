@@ -27,13 +27,16 @@ pub struct MazeObstacleCost {
     pub extent: [f64; 2],
 }
 
-/// G and the smooth margin penalty of one sequence.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// G, the smooth margin penalty and the goal distance of one sequence.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EnvCost {
     /// Number of predicted steps touching an obstacle.
     pub violations: f64,
     /// Σ relu(margin − sdf) over the predicted positions.
     pub margin: f64,
+    /// How far the predicted end of the sequence is from the task's goal (task units; 0 for a
+    /// task cost that is not given a goal, as the maze's): what IPSO's `w_goal` weighs.
+    pub goal: f64,
 }
 
 impl MazeObstacleCost {
@@ -51,10 +54,7 @@ impl MazeObstacleCost {
             .chunks_exact(h * 2)
             .map(|traj| {
                 let mut prev = [pos[0], pos[1]];
-                let mut c = EnvCost {
-                    violations: 0.0,
-                    margin: 0.0,
-                };
+                let mut c = EnvCost::default();
                 for p in traj.chunks_exact(2) {
                     let p = [p[0], p[1]];
                     if self

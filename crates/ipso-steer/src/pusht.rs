@@ -26,6 +26,9 @@ pub struct PushTObstacleCost<D> {
     pub agent_radius: f64,
     /// Margin of the smooth penalty, px.
     pub margin: f64,
+    /// The goal's 9 world keypoints, when the cost reports the goal distance (the mean
+    /// distance of the last predicted step's block keypoints to these, px); None: 0.
+    pub goal: Option<[[f64; 2]; 9]>,
 }
 
 /// Clearances of one predicted step to one obstacle: (agent disc, block T), px (negative =
@@ -38,6 +41,16 @@ fn clearances(o: &Obstacle, obs: &[f64], agent_radius: f64) -> (f64, f64) {
     )
 }
 
+/// Mean distance of the 9 block keypoints of a keypoint observation to `goal`'s, px.
+pub fn keypoint_distance(obs: &[f64], goal: &[[f64; 2]; 9]) -> f64 {
+    let sum: f64 = obs
+        .chunks_exact(2)
+        .zip(goal)
+        .map(|(k, g)| (k[0] - g[0]).hypot(k[1] - g[1]))
+        .sum();
+    sum / goal.len() as f64
+}
+
 impl<D: DynamicsModel> PushTObstacleCost<D> {
     /// Costs of predicted keypoint observations (N, H, 20), one per sequence.
     pub fn cost_of_predictions(&self, predicted: &[f64], horizon: usize) -> Vec<EnvCost> {
@@ -45,10 +58,7 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
         predicted
             .chunks_exact(horizon * w)
             .map(|traj| {
-                let mut c = EnvCost {
-                    violations: 0.0,
-                    margin: 0.0,
-                };
+                let mut c = EnvCost::default();
                 for obs in traj.chunks_exact(w) {
                     let mut touched = false;
                     for o in &self.obstacles {
@@ -59,6 +69,9 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
                     if touched {
                         c.violations += 1.0;
                     }
+                }
+                if let (Some(goal), Some(last)) = (&self.goal, traj.chunks_exact(w).last()) {
+                    c.goal = keypoint_distance(last, goal);
                 }
                 c
             })
@@ -85,13 +98,7 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
             .collect();
         let h = horizon - from;
         if h == 0 {
-            return vec![
-                EnvCost {
-                    violations: 0.0,
-                    margin: 0.0
-                };
-                raw.len() / (horizon * 2).max(1)
-            ];
+            return vec![EnvCost::default(); raw.len() / (horizon * 2).max(1)];
         }
         let mut pred = Vec::new();
         self.dynamics.predict(state, &tail, h, &mut pred);
@@ -126,6 +133,10 @@ impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost
 
     fn redirects(&self) -> bool {
         true
+    }
+
+    fn has_goal(&self) -> bool {
+        self.goal.is_some()
     }
 
     /// The goal is not in PushT's observation, so a redirected history moves everything else:
@@ -251,6 +262,7 @@ mod tests {
             }],
             agent_radius: 15.0,
             margin: 10.0,
+            goal: None,
         }
     }
 
@@ -276,13 +288,49 @@ mod tests {
             .flat_map(|k| [300.0 - 5.0 * k as f32, 300.0 + 5.0 * k as f32])
             .collect();
         let c = cost(OracleDynamics::default(), [400.0, 300.0]).evaluate(&state(), &away, 20, 0);
-        assert_eq!(
-            c[0],
-            EnvCost {
-                violations: 0.0,
-                margin: 0.0
-            }
+        assert_eq!(c[0], EnvCost::default());
+    }
+
+    #[test]
+    fn goal_distance_is_the_mean_keypoint_distance_after_the_last_predicted_step() {
+        use ipso_envs::pusht::keypoints::world_keypoints;
+        // Nothing moves, so the last predicted step is the block at (90, 60, 0): a goal pose
+        // shifted by (30, 40) without turning is 50 px away at every keypoint.
+        let mut c = cost(NoMotion, [400.0, 400.0]);
+        assert_eq!(c.evaluate(&state(), &[300.0; 6], 3, 0)[0].goal, 0.0);
+        c.goal = Some(world_keypoints(&Pose::new(120.0, 100.0, 0.0)));
+        let r = c.evaluate(&state(), &[300.0; 6], 3, 0);
+        assert!((r[0].goal - 50.0).abs() < 1e-9, "{:?}", r[0]);
+        // Turned by π about its own origin, keypoint k moves by 2|k| (the local keypoints'
+        // mean norm, doubled).
+        c.goal = Some(world_keypoints(&Pose::new(
+            90.0,
+            60.0,
+            std::f64::consts::PI,
+        )));
+        let r = c.evaluate(&state(), &[300.0; 6], 3, 0);
+        let local = ipso_envs::pusht::keypoints::LOCAL_KEYPOINTS;
+        let expect = local.iter().map(|k| 2.0 * k[0].hypot(k[1])).sum::<f64>() / 9.0;
+        assert!(
+            (r[0].goal - expect).abs() < 1e-6,
+            "{} vs {expect}",
+            r[0].goal
         );
+        // The oracle pushes the block: targets driving the agent from the left into the T's
+        // bar (x 90..210, y 200..230 at pose (150, 200, 0)) towards +x move it, so a goal
+        // 100 px along +x gets nearer than with the agent standing still.
+        let push: Vec<f32> = (1..=16)
+            .flat_map(|k| [75.0 + 8.0 * k as f32, 215.0])
+            .collect();
+        let o = keypoint_obs(&Pose::new(150.0, 200.0, 0.0), [75.0, 215.0]);
+        let st = planning_state(&o, &o, [0.0, 0.0]);
+        let mut c = cost(OracleDynamics::default(), [450.0, 450.0]);
+        c.goal = Some(world_keypoints(&Pose::new(250.0, 200.0, 0.0)));
+        let still: Vec<f32> = (1..=16).flat_map(|_| [75.0f32, 215.0]).collect();
+        let both: Vec<f32> = push.iter().chain(&still).copied().collect();
+        let r = c.evaluate(&st, &both, 16, 0);
+        assert!((r[1].goal - 100.0).abs() < 1e-6, "{:?}", r[1]);
+        assert!(r[0].goal < 90.0, "{:?}", r[0]);
     }
 
     #[test]
@@ -307,13 +355,7 @@ mod tests {
         // The same obstacle 40 px from the stem: clear, but inside the margin? 40 − 20 = 20 > 10.
         let c = cost(NoMotion, [145.0, 150.0]);
         let r = c.evaluate(&state(), &[300.0; 6], 3, 0);
-        assert_eq!(
-            r[0],
-            EnvCost {
-                violations: 0.0,
-                margin: 0.0
-            }
-        );
+        assert_eq!(r[0], EnvCost::default());
         // 28 px from the stem: clear by 8 px, so only the margin term (2 px per step).
         let c = cost(NoMotion, [133.0, 150.0]);
         let r = c.evaluate(&state(), &[300.0; 6], 3, 0);

@@ -13,6 +13,7 @@ use ipso_dynamics::DynamicsModel;
 use ipso_dynamics::pusht::model::LearnedDynamics;
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::Obstacle;
+use ipso_envs::pusht::keypoints::world_keypoints;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::maze::TrialTiming;
 use ipso_eval::pusht::{
@@ -166,6 +167,7 @@ fn pusht_controller(
             .collect(),
         agent_radius: params.agent_radius,
         margin: s.margin,
+        goal: Some(world_keypoints(&params.goal())),
     };
     let ipso = |objective| -> Result<Box<dyn Controller>> {
         let c = IpsoController::new(policy.clone(), cost.clone(), s.ipso.clone(), objective);

@@ -6,7 +6,7 @@
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_steer::guided::GuidedConfig;
-use ipso_steer::ipso::IpsoConfig;
+use ipso_steer::ipso::{IpsoConfig, SamplePick};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -113,6 +113,14 @@ pub struct MethodArgs {
     /// Override IPSO's weight of the alignment cost.
     #[arg(long)]
     pub w_align: Option<f64>,
+    /// Override IPSO's `w_goal` (weight of the predicted distance from the task's goal; PushT
+    /// only; 0: off).
+    #[arg(long)]
+    pub w_goal: Option<f64>,
+    /// Override IPSO's `sample_pick` (which policy draw a replan checks: first, aligned,
+    /// medoid or goal).
+    #[arg(long, value_parser = parse_sample_pick)]
+    pub sample_pick: Option<SamplePick>,
     /// Override IPSO's `project_level` (proposals pulled towards the policy; 0: off).
     #[arg(long)]
     pub project_level: Option<f64>,
@@ -160,6 +168,12 @@ impl MethodArgs {
         if let Some(w) = self.w_align {
             m.ipso.w_align = w;
         }
+        if let Some(w) = self.w_goal {
+            m.ipso.w_goal = w;
+        }
+        if let Some(k) = self.sample_pick {
+            m.ipso.sample_pick = k;
+        }
         if let Some(l) = self.project_level {
             m.ipso.project_level = l;
         }
@@ -194,6 +208,12 @@ impl MethodArgs {
         }
         Ok(m)
     }
+}
+
+/// A `sample_pick` name as a methods file spells it.
+fn parse_sample_pick(s: &str) -> Result<SamplePick, String> {
+    SamplePick::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s))
+        .map_err(|_| format!("`{s}` is not a sample pick (first, aligned, medoid, goal)"))
 }
 
 impl MethodSettings {
@@ -234,11 +254,18 @@ mod tests {
             redirected_samples: Some(16),
             commit_replans: Some(3),
             ipso_action_steps: Some(4),
+            w_goal: Some(0.01),
+            sample_pick: Some(parse_sample_pick("goal").unwrap()),
             ..Default::default()
         };
         let m = args.resolve(Task::Maze).unwrap();
         assert_eq!((m.phr_samples, m.safety), (4, 5.0));
-        assert_eq!(m.ipso.sample_pick, ipso_steer::ipso::SamplePick::Medoid);
+        assert_eq!(m.ipso.sample_pick, SamplePick::Goal, "the override wins");
+        assert!(
+            parse_sample_pick("best")
+                .unwrap_err()
+                .contains("first, aligned")
+        );
         assert_eq!((m.ipso.free_draws, m.ipso.switch_steps), (true, 6));
         assert_eq!(m.ipso.w_align, 20.0);
         assert_eq!((m.ipso.cem.iterations, m.ipso.cem.local_std), (3, 0.02));
@@ -250,6 +277,7 @@ mod tests {
         );
         assert_eq!((m.ipso.redirected_samples, m.ipso.commit_replans), (16, 3));
         assert_eq!(m.ipso.action_steps, 4);
+        assert_eq!(m.ipso.w_goal, 0.01);
         // PushT's redirects need distances in pixels, not the maze's default cells.
         let cells = MethodArgs {
             redirected_samples: Some(8),
@@ -266,6 +294,7 @@ mod tests {
         .resolve(Task::PushT)
         .unwrap();
         assert_eq!((p.margin, p.ipso.w_align), (10.0, 20.0));
+        assert_eq!(p.ipso.sample_pick, SamplePick::Medoid, "the file's pick");
         assert_eq!(p.ipso.speeds, [8.0, 15.0]);
         for (text, needle) in [
             ("[ipso]\nw_algin = 1.0\n", "w_algin"),

@@ -1,7 +1,7 @@
 //! `ipso table pusht`: the PushT row of Table 1 — Policy, Planner, IPSO (keypoint model), PHR,
 //! Guided, Policy without obstacle — plus the model-error rows (IPSO and PHR with the weak
-//! keypoint model), the simulator-oracle row and IPSO with the policy-sample variants (both
-//! models), on the same seeded trials, as markdown and JSON with the reference paper's numbers
+//! keypoint model), the simulator-oracle row, IPSO with the policy-sample variants and IPSO
+//! with the variants and the goal terms (both models), on the same seeded trials, as markdown and JSON with the reference paper's numbers
 //! beside ours. Each column resumes independently.
 
 use super::eval_pusht::{EvalPushTArgs, evaluate};
@@ -11,6 +11,7 @@ use anyhow::Result;
 use clap::Args;
 use ipso_eval::maze::{TimingSummary, TrialTiming};
 use ipso_eval::results::read_jsonl;
+use ipso_steer::ipso::SamplePick;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -52,8 +53,20 @@ struct Column {
     obstacles: &'static str,
     /// The reference paper's successes out of 60.
     paper: Option<usize>,
-    /// Whether IPSO gets the policy-sample variants ([`column_settings`]).
-    variants: bool,
+    /// What IPSO gets beyond the table's settings ([`column_settings`]).
+    extras: Extras,
+}
+
+/// What a column's IPSO adds to the table's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Extras {
+    /// Nothing.
+    None,
+    /// The policy-sample variants.
+    Variants,
+    /// The variants, the goal distance in CEM's objective and the goal pick of the policy's
+    /// draws.
+    Goal,
 }
 
 /// A column with an obstacle sampled by the protocol, with the given planning model.
@@ -62,7 +75,7 @@ const fn with_obstacle(
     method: &'static str,
     model: &'static str,
     paper: Option<usize>,
-    variants: bool,
+    extras: Extras,
 ) -> Column {
     Column {
         name,
@@ -70,46 +83,84 @@ const fn with_obstacle(
         model,
         obstacles: "sampled",
         paper,
-        variants,
+        extras,
     }
 }
 
 /// The table's columns, left to right.
-const COLUMNS: [Column; 11] = [
-    with_obstacle("Policy", "policy", "full", Some(13), false),
-    with_obstacle("Planner", "planner", "full", Some(0), false),
-    with_obstacle("IPSO (keypoint model)", "ipso", "full", Some(37), false),
-    with_obstacle("PHR", "phr", "full", Some(18), false),
-    with_obstacle("Guided", "guided", "full", Some(8), false),
+const COLUMNS: [Column; 13] = [
+    with_obstacle("Policy", "policy", "full", Some(13), Extras::None),
+    with_obstacle("Planner", "planner", "full", Some(0), Extras::None),
+    with_obstacle(
+        "IPSO (keypoint model)",
+        "ipso",
+        "full",
+        Some(37),
+        Extras::None,
+    ),
+    with_obstacle("PHR", "phr", "full", Some(18), Extras::None),
+    with_obstacle("Guided", "guided", "full", Some(8), Extras::None),
     Column {
         name: "Policy, no obstacle",
         method: "policy",
         model: "full",
         obstacles: "none",
         paper: Some(44),
-        variants: false,
+        extras: Extras::None,
     },
-    with_obstacle("IPSO (weak model)", "ipso", "weak", Some(21), false),
-    with_obstacle("PHR (weak model)", "phr", "weak", Some(10), false),
-    with_obstacle("IPSO (simulator oracle)", "ipso", "oracle", None, false),
+    with_obstacle("IPSO (weak model)", "ipso", "weak", Some(21), Extras::None),
+    with_obstacle("PHR (weak model)", "phr", "weak", Some(10), Extras::None),
+    with_obstacle(
+        "IPSO (simulator oracle)",
+        "ipso",
+        "oracle",
+        None,
+        Extras::None,
+    ),
     with_obstacle(
         "IPSO + variants (keypoint model)",
         "ipso",
         "full",
         None,
-        true,
+        Extras::Variants,
     ),
-    with_obstacle("IPSO + variants (weak model)", "ipso", "weak", None, true),
+    with_obstacle(
+        "IPSO + variants (weak model)",
+        "ipso",
+        "weak",
+        None,
+        Extras::Variants,
+    ),
+    with_obstacle(
+        "IPSO + variants + goal (keypoint model)",
+        "ipso",
+        "full",
+        None,
+        Extras::Goal,
+    ),
+    with_obstacle(
+        "IPSO + variants + goal (weak model)",
+        "ipso",
+        "weak",
+        None,
+        Extras::Goal,
+    ),
 ];
 
 /// The settings of a column: the table's, and for a variants column also 8 random-walk copies
-/// of each policy sample at 10 px per step, where the table's settings leave those unset
-/// (`configs/methods/pusht_variants_wide.toml`; chosen on seeds 5 and 6).
-fn column_settings(settings: &MethodArgs, variants: bool) -> MethodArgs {
+/// of each policy sample at 10 px per step (`configs/methods/pusht_variants_wide.toml`), for a
+/// goal column those and the goal terms, `w_goal = 0.005` and `sample_pick = "goal"`
+/// (`configs/methods/pusht_goal.toml`), each where the table's settings leave it unset
+/// (all chosen on seeds 5 and 6).
+fn column_settings(settings: &MethodArgs, extras: Extras) -> MethodArgs {
     let mut s = settings.clone();
-    if variants {
+    if extras != Extras::None {
         s.policy_variants = s.policy_variants.or(Some(8));
         s.variant_std = s.variant_std.or(Some(10.0));
+    }
+    if extras == Extras::Goal {
+        s.w_goal = s.w_goal.or(Some(0.005));
+        s.sample_pick = s.sample_pick.or(Some(SamplePick::Goal));
     }
     s
 }
@@ -117,7 +168,11 @@ fn column_settings(settings: &MethodArgs, variants: bool) -> MethodArgs {
 impl Column {
     /// The output directory name of the column.
     fn dir(&self) -> String {
-        let extra = if self.variants { "-variants" } else { "" };
+        let extra = match self.extras {
+            Extras::None => "",
+            Extras::Variants => "-variants",
+            Extras::Goal => "-goal",
+        };
         format!("{}{extra}-{}-{}", self.method, self.model, self.obstacles)
     }
 }
@@ -151,7 +206,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             reference_unet: false,
             ddim_steps: None,
             sampler: None,
-            settings: column_settings(&a.settings, c.variants),
+            settings: column_settings(&a.settings, c.extras),
         })?;
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
         total += t.total_s;
@@ -189,9 +244,11 @@ mod tests {
     use crate::cmd::methods::Task;
 
     #[test]
-    fn variant_columns_add_the_wide_variants_unless_the_table_sets_them() {
+    fn variant_and_goal_columns_add_their_settings_unless_the_table_sets_them() {
         let plain = MethodArgs::default();
-        let on = column_settings(&plain, true).resolve(Task::PushT).unwrap();
+        let on = column_settings(&plain, Extras::Variants)
+            .resolve(Task::PushT)
+            .unwrap();
         assert_eq!((on.ipso.policy_variants, on.ipso.variant_std), (8, 10.0));
         // The same settings as the shipped methods file, so its runs resume here.
         let file = MethodArgs {
@@ -205,17 +262,41 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(file.resolve(Task::PushT).unwrap(), on);
-        let off = column_settings(&plain, false).resolve(Task::PushT).unwrap();
+        let off = column_settings(&plain, Extras::None)
+            .resolve(Task::PushT)
+            .unwrap();
         assert_eq!(off.ipso.policy_variants, 0);
         let given = MethodArgs {
             variant_std: Some(5.0),
             ..Default::default()
         };
-        let mixed = column_settings(&given, true).resolve(Task::PushT).unwrap();
+        let mixed = column_settings(&given, Extras::Variants)
+            .resolve(Task::PushT)
+            .unwrap();
         assert_eq!(
             (mixed.ipso.policy_variants, mixed.ipso.variant_std),
             (8, 5.0)
         );
+        // The goal columns: the same as the shipped goal methods file.
+        let goal = column_settings(&plain, Extras::Goal)
+            .resolve(Task::PushT)
+            .unwrap();
+        assert_eq!(
+            (goal.ipso.w_goal, goal.ipso.sample_pick),
+            (0.005, SamplePick::Goal)
+        );
+        let file = MethodArgs {
+            methods: Some(
+                concat!(
+                    env!("CARGO_MANIFEST_DIR"),
+                    "/../../configs/methods/pusht_goal.toml"
+                )
+                .into(),
+            ),
+            ..Default::default()
+        };
+        assert_eq!(file.resolve(Task::PushT).unwrap(), goal);
+        assert_eq!(off.ipso.w_goal, 0.0);
         // Every column writes to its own directory.
         let mut dirs: Vec<String> = COLUMNS.iter().map(Column::dir).collect();
         dirs.sort();
@@ -223,5 +304,6 @@ mod tests {
         assert_eq!(dirs.len(), COLUMNS.len());
         assert_eq!(COLUMNS[2].dir(), "ipso-full-sampled");
         assert_eq!(COLUMNS[9].dir(), "ipso-variants-full-sampled");
+        assert_eq!(COLUMNS[12].dir(), "ipso-goal-weak-sampled");
     }
 }

@@ -17,6 +17,12 @@ pub struct IpsoConfig {
     pub w_env: f64,
     /// Weight of the smooth obstacle-margin penalty.
     pub w_margin: f64,
+    /// Weight of the task's goal distance after the sequence ([`crate::EnvCost::goal`];
+    /// PushT: mean block-keypoint distance to the goal T, px), a cost term beyond the
+    /// reference objective, so plans also make progress; the planner baseline ignores it.
+    /// 0 (default): off. Not written when off.
+    #[serde(skip_serializing_if = "crate::is_zero_f64")]
+    pub w_goal: f64,
     /// The alignment cost.
     pub alignment: AlignmentConfig,
     /// CEM.
@@ -63,8 +69,9 @@ pub struct IpsoConfig {
     #[serde(skip_serializing_if = "crate::is_zero")]
     pub commit_replans: usize,
     /// Which of the policy's samples a replan considers (checked against the obstacle and
-    /// executed when free): the first (default, the reference method), or the one the policy
-    /// itself finds most typical. Not written when `first`.
+    /// executed when free): the first (default, the reference method), the one the policy
+    /// itself finds most typical, or the free one predicted to end nearest the task's goal.
+    /// Not written when `first`.
     #[serde(skip_serializing_if = "SamplePick::is_first")]
     pub sample_pick: SamplePick,
     /// When the checked draw is predicted to violate, execute the first of the other policy
@@ -120,6 +127,11 @@ pub enum SamplePick {
     /// The medoid: the draw with the smallest summed distance to the others (normalised
     /// actions), a consensus of the samples.
     Medoid,
+    /// Among the draws predicted free of the obstacle (all of them when none is), the one
+    /// whose predicted end is nearest the task's goal ([`crate::EnvCost::goal`]): the policy's
+    /// own sequences, ranked by the planning model for progress. Needs a task cost with a
+    /// goal.
+    Goal,
 }
 
 impl SamplePick {
@@ -146,6 +158,7 @@ impl Default for IpsoConfig {
             w_align: 1.0,
             w_env: 10.0,
             w_margin: 1.0,
+            w_goal: 0.0,
             alignment: AlignmentConfig::default(),
             cem: CemConfig::default(),
             proposals: 64,
@@ -201,6 +214,11 @@ impl IpsoConfig {
         check(
             weight(self.w_margin),
             "ipso.w_margin",
+            "must be finite and >= 0",
+        )?;
+        check(
+            weight(self.w_goal),
+            "ipso.w_goal",
             "must be finite and >= 0",
         )?;
         check(

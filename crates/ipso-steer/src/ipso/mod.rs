@@ -1,6 +1,7 @@
 //! IPSO and the planner-only baseline, for any task ([`crate::cost::TaskCost`]): sample the
 //! policy, predict it with the dynamics model, and when the prediction violates the obstacle
-//! (Σ G > g) run CEM on w_π · C_π + w_G · G (+ a smooth margin term) from radial proposals
+//! (Σ G > g) run CEM on w_π · C_π + w_G · G (+ a smooth margin term, and optionally the
+//! distance from the task's goal, `w_goal`) from radial proposals
 //! and the policy's samples (optionally also samples asked for other goals, and proposals
 //! pulled towards the policy, and perturbed copies of the policy samples: `samples.rs`).
 //! The planner baseline always runs CEM, on G alone.
@@ -90,6 +91,16 @@ impl<C: TaskCost> IpsoController<C> {
             "ipso.redirected_samples",
             "this task has no target in its observation to redirect (use 0)",
         )?;
+        crate::check(
+            cfg.sample_pick != SamplePick::Goal || cost.has_goal(),
+            "ipso.sample_pick",
+            "\"goal\" needs a task cost that reports the goal distance (use \"first\")",
+        )?;
+        crate::check(
+            cfg.w_goal == 0.0 || cost.has_goal(),
+            "ipso.w_goal",
+            "this task cost reports no goal distance (use 0)",
+        )?;
         Ok(Self {
             policy,
             cost,
@@ -146,12 +157,16 @@ impl<C: TaskCost> IpsoController<C> {
             return Ok(None);
         };
         let p = self.policy.clone();
+        // Its draws are in the redirected frame, where the goal distance means nothing: a
+        // goal pick takes the first.
         let n = match self.cfg.sample_pick {
-            SamplePick::First => 1,
+            SamplePick::First | SamplePick::Goal => 1,
             _ => self.cfg.policy_samples.max(1),
         };
         let seqs = p.sample(&obs, n, ctx.rng)?;
-        let mut seq = self.pick_sample(&obs, &seqs, ctx.rng)?.to_vec();
+        let mut seq = self
+            .pick_sample(&obs, ctx.plan_state, &seqs, ctx.rng)?
+            .to_vec();
         self.cost.unredirect(ctx.obs_history, &obs, &mut seq);
         if self.violations(ctx.plan_state, &seq, 0)[0] > self.cfg.threshold {
             return Ok(None);
@@ -166,10 +181,12 @@ impl<C: TaskCost> IpsoController<C> {
     }
 
     /// The policy sample (raw, one of `seqs` (N, H, A)) a replan checks and executes, drawn
-    /// for the raw observation history `obs` (`sample_pick`).
+    /// for the raw observation history `obs` at the planning state `plan_state`
+    /// (`sample_pick`).
     fn pick_sample<'s>(
         &self,
         obs: &[f32],
+        plan_state: &[f64],
         seqs: &'s [f32],
         rng: &mut ChaCha8Rng,
     ) -> Result<&'s [f32], PolicyError> {
@@ -185,6 +202,19 @@ impl<C: TaskCost> IpsoController<C> {
             SamplePick::Aligned => {
                 let cond = p.normalize_obs(obs)?;
                 alignment_cost(p, &cond, &norm, &self.cfg.alignment, rng)
+            }
+            SamplePick::Goal => {
+                // Free draws first (a violating one only when none is free), then the nearest
+                // the goal.
+                let env = self
+                    .cost
+                    .evaluate(plan_state, seqs, p.horizon(), p.meta.obs_steps - 1);
+                env.iter()
+                    .map(|e| {
+                        let blocked = e.violations > self.cfg.threshold;
+                        e.goal + if blocked { 1e12 } else { 0.0 }
+                    })
+                    .collect()
             }
             _ => medoid_costs(&norm, per),
         };
@@ -287,9 +317,18 @@ impl<C: TaskCost> IpsoController<C> {
                 Objective::Ipso => alignment_cost(p, &cond, pop, &cfg.alignment, &mut rng),
                 Objective::PlannerOnly => vec![0.0; env.len()],
             };
+            let w_goal = match objective {
+                Objective::Ipso => cfg.w_goal,
+                Objective::PlannerOnly => 0.0,
+            };
             env.iter()
                 .zip(align)
-                .map(|(e, c)| cfg.w_align * c + cfg.w_env * e.violations + cfg.w_margin * e.margin)
+                .map(|(e, c)| {
+                    cfg.w_align * c
+                        + cfg.w_env * e.violations
+                        + cfg.w_margin * e.margin
+                        + w_goal * e.goal
+                })
                 .collect()
         };
         // The best proposals start CEM: their mean and spread, and themselves in the first
@@ -351,7 +390,9 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let n = self.cfg.policy_samples.max(1);
         let lazy = self.cfg.lazy_draws && n > 1;
         let mut seqs = p.sample(ctx.obs_history, if lazy { 1 } else { n }, ctx.rng)?;
-        let first = self.pick_sample(ctx.obs_history, &seqs, ctx.rng)?.to_vec();
+        let first = self
+            .pick_sample(ctx.obs_history, ctx.plan_state, &seqs, ctx.rng)?
+            .to_vec();
         let steps = self.cfg.switch_steps;
         let violates = self.violations(ctx.plan_state, &first, steps)[0] > self.cfg.threshold;
         if violates && lazy {

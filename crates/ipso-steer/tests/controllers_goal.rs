@@ -1,0 +1,162 @@
+//! IPSO's goal term (`w_goal`): with a task cost that reports the distance of a sequence's
+//! predicted end from a goal, CEM's plans end nearer that goal; a cost without one refuses the
+//! weight; the planner baseline ignores it; a goal pick executes the draw ending nearest it.
+
+mod common;
+
+use common::{CASES, cost, decide_at, obs, policy};
+use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
+use ipso_steer::maze::MazeObstacleCost;
+use ipso_steer::{EnvCost, ProposalSpec, TaskCost};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// The maze cost with a goal point: the goal distance is how far the agent ends (its position
+/// plus the executed displacements from step `from`) from `target`, cells.
+#[derive(Clone)]
+struct WithGoal(MazeObstacleCost, [f64; 2]);
+
+/// Where raw displacements `seq` (from step `from`) take the agent from `pos`.
+fn end_of(seq: &[f32], pos: &[f64], from: usize) -> [f64; 2] {
+    seq.chunks_exact(2)
+        .skip(from)
+        .fold([pos[0], pos[1]], |p, a| {
+            [p[0] + a[0] as f64, p[1] + a[1] as f64]
+        })
+}
+
+impl TaskCost for WithGoal {
+    fn evaluate(&self, pos: &[f64], raw: &[f32], horizon: usize, from: usize) -> Vec<EnvCost> {
+        let mut out = self.0.evaluate(pos, raw, horizon, from);
+        for (c, seq) in out.iter_mut().zip(raw.chunks_exact(horizon * 2)) {
+            let e = end_of(seq, pos, from);
+            c.goal = (e[0] - self.1[0]).hypot(e[1] - self.1[1]);
+        }
+        out
+    }
+
+    fn radial_proposals(
+        &self,
+        plan_state: &[f64],
+        spec: &ProposalSpec<'_>,
+        horizon: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<Vec<f32>> {
+        self.0.radial_proposals(plan_state, spec, horizon, rng)
+    }
+
+    fn has_goal(&self) -> bool {
+        true
+    }
+}
+
+#[test]
+fn a_goal_weight_takes_plans_nearer_the_goal_and_the_planner_ignores_it() {
+    let p = policy();
+    let plain = IpsoConfig::default();
+    let goal = IpsoConfig {
+        w_goal: 1.0,
+        ..plain.clone()
+    };
+    // Per case, a target two cells to the side of the blocked step (not where the policy goes).
+    let mut ends = [0.0f64; 2];
+    let mut plans = 0;
+    for (agent, g, ahead) in CASES {
+        let state = [agent[0] as f64, agent[1] as f64];
+        let target = [
+            state[0] + 2.0 * (g[1] - agent[1]).signum() as f64,
+            state[1] - 2.0,
+        ];
+        let c = WithGoal(cost(&[ahead]), target);
+        let o = obs(agent, g);
+        for seed in 0..3u64 {
+            let mut dist = [0.0; 2];
+            let mut planned = true;
+            for (k, cfg) in [&plain, &goal].into_iter().enumerate() {
+                let mut ctrl =
+                    IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso)
+                        .unwrap();
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let d = decide_at(&mut ctrl, &o, &state, &mut rng);
+                planned &= d.planned;
+                let plan = d.samples.last().unwrap();
+                dist[k] = c.evaluate(&state, plan, p.horizon(), 1)[0].goal;
+            }
+            if planned {
+                plans += 1;
+                for k in 0..2 {
+                    ends[k] += dist[k];
+                }
+            }
+            // The planner baseline gives the same plan with or without the weight.
+            let plan_with = |cfg: &IpsoConfig| {
+                let mut ctrl =
+                    IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::PlannerOnly)
+                        .unwrap();
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                decide_at(&mut ctrl, &o, &state, &mut rng).actions
+            };
+            assert_eq!(plan_with(&plain), plan_with(&goal));
+        }
+    }
+    assert!(plans >= 6, "only {plans} of 12 decisions planned in both");
+    let (a, b) = (ends[0] / plans as f64, ends[1] / plans as f64);
+    eprintln!("{plans} plans: mean end distance {b:.3} with the goal term, {a:.3} without");
+    assert!(
+        b < 0.6 * a,
+        "mean end distance {b:.2} with the goal term, {a:.2} without"
+    );
+    // The maze's own cost reports no goal distance: the weight is refused, naming it.
+    let err = IpsoController::new(p, cost(&[]), goal, Objective::Ipso)
+        .map(|_| ())
+        .unwrap_err();
+    assert!(err.contains("ipso.w_goal"), "{err}");
+}
+
+#[test]
+fn a_goal_pick_executes_the_free_draw_that_ends_nearest_the_goal() {
+    use ipso_steer::ipso::SamplePick;
+    let p = policy();
+    let cfg = IpsoConfig {
+        sample_pick: SamplePick::Goal,
+        ..IpsoConfig::default()
+    };
+    let per = p.horizon() * p.action_dim();
+    let mut not_first = 0;
+    for (agent, g, _) in CASES {
+        let state = [agent[0] as f64, agent[1] as f64];
+        // A target behind the agent, away from where the policy heads.
+        let target = [2.0 * state[0] - g[0] as f64, 2.0 * state[1] - g[1] as f64];
+        let c = WithGoal(cost(&[]), target);
+        let o = obs(agent, g);
+        for seed in 0..3u64 {
+            // The controller's first use of its generator is drawing the policy samples.
+            let draws = p
+                .sample(&o, cfg.policy_samples, &mut ChaCha8Rng::seed_from_u64(seed))
+                .unwrap();
+            let goal: Vec<f64> = c
+                .evaluate(&state, &draws, p.horizon(), 1)
+                .iter()
+                .map(|e| e.goal)
+                .collect();
+            let best = (0..goal.len())
+                .min_by(|&x, &y| goal[x].total_cmp(&goal[y]))
+                .unwrap();
+            not_first += usize::from(best != 0);
+            let mut ctrl =
+                IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso).unwrap();
+            let d = decide_at(&mut ctrl, &o, &state, &mut ChaCha8Rng::seed_from_u64(seed));
+            assert!(!d.planned, "no obstacle: nothing to plan around");
+            assert_eq!(d.samples[0], draws[best * per..(best + 1) * per]);
+        }
+    }
+    assert!(
+        not_first >= 3,
+        "the nearest draw was the first in {not_first} of 12 only"
+    );
+    // Without a goal distance the pick is refused, naming it.
+    let err = IpsoController::new(p, cost(&[]), cfg, Objective::Ipso)
+        .map(|_| ())
+        .unwrap_err();
+    assert!(err.contains("ipso.sample_pick"), "{err}");
+}
