@@ -180,66 +180,6 @@ impl<C: TaskCost> IpsoController<C> {
         }))
     }
 
-    /// The policy sample (raw, one of `seqs` (N, H, A)) a replan checks and executes, drawn
-    /// for the raw observation history `obs` at the planning state `plan_state`
-    /// (`sample_pick`).
-    fn pick_sample<'s>(
-        &self,
-        obs: &[f32],
-        plan_state: &[f64],
-        seqs: &'s [f32],
-        rng: &mut ChaCha8Rng,
-    ) -> Result<&'s [f32], PolicyError> {
-        let p = &self.policy;
-        let per = p.horizon() * p.action_dim();
-        let n = seqs.len() / per;
-        if n <= 1 || self.cfg.sample_pick == SamplePick::First {
-            return Ok(&seqs[..per]);
-        }
-        let mut norm = seqs.to_vec();
-        p.normalize_actions(&mut norm);
-        let costs = match self.cfg.sample_pick {
-            SamplePick::Aligned => {
-                let cond = p.normalize_obs(obs)?;
-                alignment_cost(p, &cond, &norm, &self.cfg.alignment, rng)
-            }
-            SamplePick::Goal => {
-                // Free draws first (a violating one only when none is free), then the nearest
-                // the goal.
-                let env = self
-                    .cost
-                    .evaluate(plan_state, seqs, p.horizon(), p.meta.obs_steps - 1);
-                env.iter()
-                    .map(|e| {
-                        let blocked = e.violations > self.cfg.threshold;
-                        e.goal + if blocked { 1e12 } else { 0.0 }
-                    })
-                    .collect()
-            }
-            _ => medoid_costs(&norm, per),
-        };
-        let k = crate::phr::argmin_first(&costs);
-        Ok(&seqs[k * per..(k + 1) * per])
-    }
-
-    /// Σ G of raw policy draws (N, H, A), predicted from `plan_state`, over their first
-    /// `steps` executed steps (0: the whole horizon): what the switch (with `switch_steps`),
-    /// `free_draws` and a committed follow (whole horizon) compare with the threshold.
-    fn violations(&self, plan_state: &[f64], seqs: &[f32], steps: usize) -> Vec<f64> {
-        let p = &self.policy;
-        let (h, a, from) = (p.horizon(), p.action_dim(), p.meta.obs_steps - 1);
-        let k = match steps {
-            0 => h,
-            s => (from + s).min(h),
-        };
-        let cut: Vec<f32> = seqs
-            .chunks_exact(h * a)
-            .flat_map(|s| s[..k * a].iter().copied())
-            .collect();
-        let costs = self.cost.evaluate(plan_state, &cut, k, from);
-        costs.iter().map(|c| c.violations).collect()
-    }
-
     /// CEM's plan (raw), and the redirected observation history whose sample it is, if any.
     fn plan(
         &self,

@@ -1,6 +1,75 @@
-//! What IPSO does with the policy's own samples besides checking them: picking the one a
-//! replan executes (the medoid of the draws, [`medoid_costs`]) and perturbed copies that join
+//! What IPSO does with the policy's own samples: checking them against the obstacle, picking
+//! the one a replan executes (the first, the best-aligned, the medoid of the draws
+//! ([`medoid_costs`]) or the free one ending nearest the goal), and perturbed copies that join
 //! the planner's proposals ([`random_walk_variant`]).
+
+use super::{IpsoController, SamplePick};
+use crate::alignment::alignment_cost;
+use crate::cost::TaskCost;
+use ipso_policy::error::PolicyError;
+use rand_chacha::ChaCha8Rng;
+
+impl<C: TaskCost> IpsoController<C> {
+    /// The policy sample (raw, one of `seqs` (N, H, A)) a replan checks and executes, drawn
+    /// for the raw observation history `obs` at the planning state `plan_state`
+    /// (`sample_pick`).
+    pub(super) fn pick_sample<'s>(
+        &self,
+        obs: &[f32],
+        plan_state: &[f64],
+        seqs: &'s [f32],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<&'s [f32], PolicyError> {
+        let p = &self.policy;
+        let per = p.horizon() * p.action_dim();
+        let n = seqs.len() / per;
+        if n <= 1 || self.cfg.sample_pick == SamplePick::First {
+            return Ok(&seqs[..per]);
+        }
+        let mut norm = seqs.to_vec();
+        p.normalize_actions(&mut norm);
+        let costs = match self.cfg.sample_pick {
+            SamplePick::Aligned => {
+                let cond = p.normalize_obs(obs)?;
+                alignment_cost(p, &cond, &norm, &self.cfg.alignment, rng)
+            }
+            SamplePick::Goal => {
+                // Free draws first (a violating one only when none is free), then the nearest
+                // the goal.
+                let env = self
+                    .cost
+                    .evaluate(plan_state, seqs, p.horizon(), p.meta.obs_steps - 1);
+                env.iter()
+                    .map(|e| {
+                        let blocked = e.violations > self.cfg.threshold;
+                        e.goal + if blocked { 1e12 } else { 0.0 }
+                    })
+                    .collect()
+            }
+            _ => medoid_costs(&norm, per),
+        };
+        let k = crate::phr::argmin_first(&costs);
+        Ok(&seqs[k * per..(k + 1) * per])
+    }
+
+    /// Σ G of raw policy draws (N, H, A), predicted from `plan_state`, over their first
+    /// `steps` executed steps (0: the whole horizon): what the switch (with `switch_steps`),
+    /// `free_draws` and a committed follow (whole horizon) compare with the threshold.
+    pub(super) fn violations(&self, plan_state: &[f64], seqs: &[f32], steps: usize) -> Vec<f64> {
+        let p = &self.policy;
+        let (h, a, from) = (p.horizon(), p.action_dim(), p.meta.obs_steps - 1);
+        let k = match steps {
+            0 => h,
+            s => (from + s).min(h),
+        };
+        let cut: Vec<f32> = seqs
+            .chunks_exact(h * a)
+            .flat_map(|s| s[..k * a].iter().copied())
+            .collect();
+        let costs = self.cost.evaluate(plan_state, &cut, k, from);
+        costs.iter().map(|c| c.violations).collect()
+    }
+}
 
 /// `seq` (H, `a`) raw, with a smooth random-walk offset added from step `from` on: Gaussian
 /// increments of spread `std` per step and value, summed over time, then a 3-tap moving
