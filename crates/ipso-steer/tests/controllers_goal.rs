@@ -117,46 +117,66 @@ fn a_goal_weight_takes_plans_nearer_the_goal_and_the_planner_ignores_it() {
 fn a_goal_pick_executes_the_free_draw_that_ends_nearest_the_goal() {
     use ipso_steer::ipso::SamplePick;
     let p = policy();
-    let cfg = IpsoConfig {
-        sample_pick: SamplePick::Goal,
-        ..IpsoConfig::default()
-    };
     let per = p.horizon() * p.action_dim();
-    let mut not_first = 0;
-    for (agent, g, _) in CASES {
-        let state = [agent[0] as f64, agent[1] as f64];
-        // A target behind the agent, away from where the policy heads.
-        let target = [2.0 * state[0] - g[0] as f64, 2.0 * state[1] - g[1] as f64];
-        let c = WithGoal(cost(&[]), target);
-        let o = obs(agent, g);
-        for seed in 0..3u64 {
-            // The controller's first use of its generator is drawing the policy samples.
-            let draws = p
-                .sample(&o, cfg.policy_samples, &mut ChaCha8Rng::seed_from_u64(seed))
-                .unwrap();
-            let goal: Vec<f64> = c
-                .evaluate(&state, &draws, p.horizon(), 1)
-                .iter()
-                .map(|e| e.goal)
-                .collect();
-            let best = (0..goal.len())
-                .min_by(|&x, &y| goal[x].total_cmp(&goal[y]))
-                .unwrap();
-            not_first += usize::from(best != 0);
-            let mut ctrl =
-                IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso).unwrap();
-            let d = decide_at(&mut ctrl, &o, &state, &mut ChaCha8Rng::seed_from_u64(seed));
-            assert!(!d.planned, "no obstacle: nothing to plan around");
-            assert_eq!(d.samples[0], draws[best * per..(best + 1) * per]);
+    let mut not_first = [0; 2];
+    for (k, pick) in [SamplePick::Goal, SamplePick::GoalMargin]
+        .into_iter()
+        .enumerate()
+    {
+        let cfg = IpsoConfig {
+            sample_pick: pick,
+            w_goal: 0.05,
+            ..IpsoConfig::default()
+        };
+        for (agent, g, ahead) in CASES {
+            let state = [agent[0] as f64, agent[1] as f64];
+            // A target behind the agent, away from where the policy heads.
+            let target = [2.0 * state[0] - g[0] as f64, 2.0 * state[1] - g[1] as f64];
+            let o = obs(agent, g);
+            for cells in [vec![], vec![ahead]] {
+                let c = WithGoal(cost(&cells), target);
+                for seed in 0..3u64 {
+                    // The controller's first use of its generator is drawing the policy samples.
+                    let draws = p
+                        .sample(&o, cfg.policy_samples, &mut ChaCha8Rng::seed_from_u64(seed))
+                        .unwrap();
+                    // Hand-ranked: free draws first, then the goal distance (goal_margin: plus
+                    // the margin penalty, both weighted as in CEM's objective).
+                    let rank: Vec<f64> = c
+                        .evaluate(&state, &draws, p.horizon(), 1)
+                        .iter()
+                        .map(|e| {
+                            let r = match pick {
+                                SamplePick::Goal => e.goal,
+                                _ => cfg.w_goal * e.goal + cfg.w_margin * e.margin,
+                            };
+                            r + if e.violations > 0.0 { 1e12 } else { 0.0 }
+                        })
+                        .collect();
+                    let best = (0..rank.len())
+                        .min_by(|&x, &y| rank[x].total_cmp(&rank[y]))
+                        .unwrap();
+                    not_first[k] += usize::from(best != 0);
+                    let mut ctrl =
+                        IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso)
+                            .unwrap();
+                    let d = decide_at(&mut ctrl, &o, &state, &mut ChaCha8Rng::seed_from_u64(seed));
+                    if cells.is_empty() {
+                        assert!(!d.planned, "no obstacle: nothing to plan around");
+                    }
+                    // The checked draw comes first in the decision's samples, planned or not.
+                    assert_eq!(d.samples[0], draws[best * per..(best + 1) * per]);
+                }
+            }
         }
+        // Without a goal distance the pick is refused, naming it.
+        let err = IpsoController::new(p.clone(), cost(&[]), cfg, Objective::Ipso)
+            .map(|_| ())
+            .unwrap_err();
+        assert!(err.contains("ipso.sample_pick"), "{err}");
     }
     assert!(
-        not_first >= 3,
-        "the nearest draw was the first in {not_first} of 12 only"
+        not_first.iter().all(|&n| n >= 6),
+        "the picked draw was not the first in {not_first:?} of 24 only"
     );
-    // Without a goal distance the pick is refused, naming it.
-    let err = IpsoController::new(p, cost(&[]), cfg, Objective::Ipso)
-        .map(|_| ())
-        .unwrap_err();
-    assert!(err.contains("ipso.sample_pick"), "{err}");
 }

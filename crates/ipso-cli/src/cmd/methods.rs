@@ -118,7 +118,7 @@ pub struct MethodArgs {
     #[arg(long)]
     pub w_goal: Option<f64>,
     /// Override IPSO's `sample_pick` (which policy draw a replan checks: first, aligned,
-    /// medoid or goal).
+    /// medoid, goal or goal_margin).
     #[arg(long, value_parser = parse_sample_pick)]
     pub sample_pick: Option<SamplePick>,
     /// Override IPSO's `project_level` (proposals pulled towards the policy; 0: off).
@@ -213,7 +213,9 @@ impl MethodArgs {
 /// A `sample_pick` name as a methods file spells it.
 fn parse_sample_pick(s: &str) -> Result<SamplePick, String> {
     SamplePick::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s))
-        .map_err(|_| format!("`{s}` is not a sample pick (first, aligned, medoid, goal)"))
+        .map_err(|_| {
+            format!("`{s}` is not a sample pick (first, aligned, medoid, goal, goal_margin)")
+        })
 }
 
 impl MethodSettings {

@@ -132,6 +132,10 @@ pub enum SamplePick {
     /// own sequences, ranked by the planning model for progress. Needs a task cost with a
     /// goal.
     Goal,
+    /// As `Goal`, but the free draws ranked by `w_goal` · goal distance + `w_margin` · margin
+    /// penalty, the environment terms of CEM's objective: a draw that skims the obstacle,
+    /// where the planning model's error matters most, loses to one that keeps clear.
+    GoalMargin,
 }
 
 impl SamplePick {

@@ -92,9 +92,11 @@ impl<C: TaskCost> IpsoController<C> {
             "this task has no target in its observation to redirect (use 0)",
         )?;
         crate::check(
-            cfg.sample_pick != SamplePick::Goal || cost.has_goal(),
+            !matches!(cfg.sample_pick, SamplePick::Goal | SamplePick::GoalMargin)
+                || cost.has_goal(),
             "ipso.sample_pick",
-            "\"goal\" needs a task cost that reports the goal distance (use \"first\")",
+            "\"goal\" and \"goal_margin\" need a task cost that reports the goal distance \
+             (use \"first\")",
         )?;
         crate::check(
             cfg.w_goal == 0.0 || cost.has_goal(),
@@ -160,7 +162,7 @@ impl<C: TaskCost> IpsoController<C> {
         // Its draws are in the redirected frame, where the goal distance means nothing: a
         // goal pick takes the first.
         let n = match self.cfg.sample_pick {
-            SamplePick::First | SamplePick::Goal => 1,
+            SamplePick::First | SamplePick::Goal | SamplePick::GoalMargin => 1,
             _ => self.cfg.policy_samples.max(1),
         };
         let seqs = p.sample(&obs, n, ctx.rng)?;

@@ -33,16 +33,21 @@ impl<C: TaskCost> IpsoController<C> {
                 let cond = p.normalize_obs(obs)?;
                 alignment_cost(p, &cond, &norm, &self.cfg.alignment, rng)
             }
-            SamplePick::Goal => {
+            SamplePick::Goal | SamplePick::GoalMargin => {
                 // Free draws first (a violating one only when none is free), then the nearest
-                // the goal.
+                // the goal (with the margin term too, weighed as in CEM's objective).
                 let env = self
                     .cost
                     .evaluate(plan_state, seqs, p.horizon(), p.meta.obs_steps - 1);
+                let cfg = &self.cfg;
                 env.iter()
                     .map(|e| {
-                        let blocked = e.violations > self.cfg.threshold;
-                        e.goal + if blocked { 1e12 } else { 0.0 }
+                        let blocked = e.violations > cfg.threshold;
+                        let rank = match cfg.sample_pick {
+                            SamplePick::Goal => e.goal,
+                            _ => cfg.w_goal * e.goal + cfg.w_margin * e.margin,
+                        };
+                        rank + if blocked { 1e12 } else { 0.0 }
                     })
                     .collect()
             }
