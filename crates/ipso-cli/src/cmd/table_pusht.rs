@@ -243,6 +243,17 @@ mod tests {
     use super::*;
     use crate::cmd::methods::Task;
 
+    /// The settings of a shipped methods file, `configs/methods/<name>.toml`, for PushT.
+    fn shipped_file(name: &str) -> crate::cmd::methods::MethodSettings {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/methods");
+        MethodArgs {
+            methods: Some(PathBuf::from(format!("{dir}/{name}.toml"))),
+            ..Default::default()
+        }
+        .resolve(Task::PushT)
+        .unwrap()
+    }
+
     #[test]
     fn variant_and_goal_columns_add_their_settings_unless_the_table_sets_them() {
         let plain = MethodArgs::default();
@@ -251,17 +262,7 @@ mod tests {
             .unwrap();
         assert_eq!((on.ipso.policy_variants, on.ipso.variant_std), (8, 10.0));
         // The same settings as the shipped methods file, so its runs resume here.
-        let file = MethodArgs {
-            methods: Some(
-                concat!(
-                    env!("CARGO_MANIFEST_DIR"),
-                    "/../../configs/methods/pusht_variants_wide.toml"
-                )
-                .into(),
-            ),
-            ..Default::default()
-        };
-        assert_eq!(file.resolve(Task::PushT).unwrap(), on);
+        assert_eq!(shipped_file("pusht_variants_wide"), on);
         let off = column_settings(&plain, Extras::None)
             .resolve(Task::PushT)
             .unwrap();
@@ -285,17 +286,7 @@ mod tests {
             (goal.ipso.w_goal, goal.ipso.sample_pick),
             (0.005, SamplePick::Goal)
         );
-        let file = MethodArgs {
-            methods: Some(
-                concat!(
-                    env!("CARGO_MANIFEST_DIR"),
-                    "/../../configs/methods/pusht_goal.toml"
-                )
-                .into(),
-            ),
-            ..Default::default()
-        };
-        assert_eq!(file.resolve(Task::PushT).unwrap(), goal);
+        assert_eq!(shipped_file("pusht_goal"), goal);
         assert_eq!(off.ipso.w_goal, 0.0);
         // Every column writes to its own directory.
         let mut dirs: Vec<String> = COLUMNS.iter().map(Column::dir).collect();
