@@ -191,6 +191,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             agent_radius: params.agent_radius,
             margin,
             goal: Some(world_keypoints(&params.goal())),
+            swept: false,
         };
         let inner =
             IpsoController::new(policy.clone(), cost.clone(), cfg.clone(), Objective::Ipso)?;

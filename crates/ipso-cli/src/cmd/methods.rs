@@ -24,6 +24,13 @@ pub struct MethodSettings {
     /// G is the true obstacle. Not written when 0, so earlier runs still resume.
     #[serde(skip_serializing_if = "ipso_steer::is_zero_f64")]
     pub safety: f64,
+    /// PushT: G (and its margin term) also checks the agent disc along its path between
+    /// predicted steps (the segment joining them), as the maze's G does and as the
+    /// environment, which checks contact after every physics substep, sees it; false
+    /// (default): at the predicted steps only. The maze refuses it (its G is swept already).
+    /// Not written when off.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub swept_agent: bool,
     /// Policy samples PHR ranks.
     pub phr_samples: usize,
     /// IPSO and the planner baseline.
@@ -53,6 +60,7 @@ impl MethodSettings {
         Self {
             margin: 0.3,
             safety: 0.0,
+            swept_agent: false,
             phr_samples: 10,
             ipso: IpsoConfig::default(),
             guided: GuidedConfig::default(),
@@ -64,6 +72,7 @@ impl MethodSettings {
         Self {
             margin: 10.0,
             safety: 0.0,
+            swept_agent: false,
             phr_samples: 10,
             ipso: IpsoConfig::pusht(),
             guided: GuidedConfig {
@@ -196,6 +205,9 @@ impl MethodArgs {
             m.ipso.variant_std = v;
         }
         m.validate()?;
+        if task == Task::Maze && m.swept_agent {
+            bail!("swept_agent: PushT only (the maze's G checks the agent's path already)");
+        }
         if task == Task::PushT
             && m.ipso.redirected_samples > 0
             && m.ipso.redirect_distances == IpsoConfig::default().redirect_distances
@@ -288,6 +300,16 @@ mod tests {
         let err = cells.resolve(Task::PushT).unwrap_err().to_string();
         assert!(err.contains("ipso.redirect_distances"), "{err}");
         assert!(cells.resolve(Task::Maze).is_ok());
+        // The swept agent check is PushT's: the maze's G is swept already.
+        let swept = dir.join("swept.toml");
+        std::fs::write(&swept, "swept_agent = true\n").unwrap();
+        let swept = MethodArgs {
+            methods: Some(swept),
+            ..Default::default()
+        };
+        assert!(swept.resolve(Task::PushT).unwrap().swept_agent);
+        let err = swept.resolve(Task::Maze).unwrap_err().to_string();
+        assert!(err.contains("swept_agent"), "{err}");
         // Another task keeps its own defaults under the same file.
         let p = MethodArgs {
             methods: args.methods.clone(),

@@ -34,6 +34,23 @@ pub struct PushTObstacleCost<D> {
     /// The goal's 9 world keypoints, when the cost reports the goal distance (the mean
     /// distance of the last predicted step's block keypoints to these, px); None: 0.
     pub goal: Option<[[f64; 2]; 9]>,
+    /// Check the agent disc along the segment from its previous predicted position (the
+    /// planning state's, for the first step) to each predicted one, not only at the predicted
+    /// positions: the environment checks contact after every substep, so a disc passing the
+    /// obstacle between two steps touches it.
+    pub swept: bool,
+}
+
+/// The point of segment `a`–`b` nearest `c`.
+fn nearest_on_segment(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> [f64; 2] {
+    let d = [b[0] - a[0], b[1] - a[1]];
+    let len2 = d[0] * d[0] + d[1] * d[1];
+    let t = if len2 > 0.0 {
+        (((c[0] - a[0]) * d[0] + (c[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    [a[0] + t * d[0], a[1] + t * d[1]]
 }
 
 /// Clearances of one predicted step to one obstacle: (agent disc, block T), px (negative =
@@ -57,23 +74,42 @@ pub fn keypoint_distance(obs: &[f64], goal: &[[f64; 2]; 9]) -> f64 {
 }
 
 impl<D: DynamicsModel> PushTObstacleCost<D> {
-    /// Costs of predicted keypoint observations (N, H, 20), one per sequence.
+    /// Costs of predicted keypoint observations (N, H, 20), one per sequence, checked at the
+    /// predicted steps.
     pub fn cost_of_predictions(&self, predicted: &[f64], horizon: usize) -> Vec<EnvCost> {
+        self.cost_of_paths(None, predicted, horizon)
+    }
+
+    /// As [`Self::cost_of_predictions`]; with `start` (the agent's position before the first
+    /// predicted step) the agent disc is checked along each step's segment ([`Self::swept`]).
+    fn cost_of_paths(
+        &self,
+        start: Option<[f64; 2]>,
+        predicted: &[f64],
+        horizon: usize,
+    ) -> Vec<EnvCost> {
         let w = KEYPOINT_OBS_DIM;
         predicted
             .chunks_exact(horizon * w)
             .map(|traj| {
                 let mut c = EnvCost::default();
+                let mut prev = start;
                 for obs in traj.chunks_exact(w) {
                     let mut touched = false;
+                    let agent = [obs[w - 2], obs[w - 1]];
                     for o in &self.obstacles {
-                        let (da, db) = clearances(o, obs, self.agent_radius);
+                        let (mut da, db) = clearances(o, obs, self.agent_radius);
+                        if let Some(p) = prev {
+                            let q = nearest_on_segment(p, agent, o.center);
+                            da = da.min(o.signed_distance(q) - self.agent_radius);
+                        }
                         touched |= da < 0.0 || db < 0.0;
                         c.margin += (self.margin - da.min(db)).max(0.0);
                     }
                     if touched {
                         c.violations += 1.0;
                     }
+                    prev = prev.map(|_| agent);
                 }
                 if let (Some(goal), Some(last)) = (&self.goal, traj.chunks_exact(w).last()) {
                     c.goal = keypoint_distance(last, goal);
@@ -107,7 +143,10 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
         }
         let mut pred = Vec::new();
         self.dynamics.predict(state, &tail, h, &mut pred);
-        self.cost_of_predictions(&pred, h)
+        let w = KEYPOINT_OBS_DIM;
+        let start =
+            (self.swept && state.len() >= 2 * w).then(|| [state[2 * w - 2], state[2 * w - 1]]);
+        self.cost_of_paths(start, &pred, h)
     }
 }
 
@@ -193,6 +232,7 @@ mod tests {
             agent_radius: 15.0,
             margin: 10.0,
             goal: None,
+            swept: false,
         }
     }
 
@@ -261,6 +301,55 @@ mod tests {
         let r = c.evaluate(&st, &both, 16, 0);
         assert!((r[1].goal - 100.0).abs() < 1e-6, "{:?}", r[1]);
         assert!(r[0].goal < 90.0, "{:?}", r[0]);
+    }
+
+    /// A model whose agent arrives at each target at once (nothing else moves).
+    struct Teleport;
+
+    impl DynamicsModel for Teleport {
+        fn state_dim(&self) -> usize {
+            NoMotion.state_dim()
+        }
+        fn predicted_dim(&self) -> usize {
+            KEYPOINT_OBS_DIM
+        }
+        fn action_dim(&self) -> usize {
+            2
+        }
+        fn predict(&self, state: &[f64], actions: &[f32], horizon: usize, out: &mut Vec<f64>) {
+            NoMotion.predict(state, actions, horizon, out);
+            for (obs, a) in out
+                .chunks_exact_mut(KEYPOINT_OBS_DIM)
+                .zip(actions.chunks_exact(2))
+            {
+                obs[18] = a[0] as f64;
+                obs[19] = a[1] as f64;
+            }
+        }
+    }
+
+    #[test]
+    fn a_swept_agent_touches_an_obstacle_it_passes_between_two_steps() {
+        // The block far away; the agent jumps from (200, 300) over an obstacle at (250, 300)
+        // to (300, 300), then to (350, 300): both predicted positions keep 15 px of clearance.
+        let o = keypoint_obs(&Pose::new(90.0, 60.0, 0.0), [200.0, 300.0]);
+        let st = planning_state(&o, &o, [0.0, 0.0]);
+        let jumps = [300.0f32, 300.0, 350.0, 300.0];
+        let mut c = cost(Teleport, [250.0, 300.0]);
+        let at_steps = c.evaluate(&st, &jumps, 2, 0)[0];
+        assert_eq!(at_steps, EnvCost::default());
+        c.swept = true;
+        let swept = c.evaluate(&st, &jumps, 2, 0)[0];
+        // The first segment passes through the centre: clearance −35 px, margin 10 + 35.
+        assert_eq!(swept.violations, 1.0);
+        assert!((swept.margin - 45.0).abs() < 1e-9, "{swept:?}");
+        // Without a start (predictions alone) nothing is swept.
+        let mut pred = Vec::new();
+        Teleport.predict(&st, &jumps, 2, &mut pred);
+        assert_eq!(c.cost_of_predictions(&pred, 2)[0], at_steps);
+        // A jump that stays clear is clear swept too.
+        let aside = [200.0f32, 350.0, 300.0, 350.0];
+        assert_eq!(c.evaluate(&st, &aside, 2, 0)[0].violations, 0.0);
     }
 
     #[test]
