@@ -126,6 +126,10 @@ pub struct MethodArgs {
     /// only; 0: off).
     #[arg(long)]
     pub w_goal: Option<f64>,
+    /// Turn on `swept_agent` (PushT: G checks the agent along its path between predicted
+    /// steps).
+    #[arg(long)]
+    pub swept_agent: bool,
     /// Override IPSO's `sample_pick` (which policy draw a replan checks: first, aligned,
     /// medoid, goal or goal_margin).
     #[arg(long, value_parser = parse_sample_pick)]
@@ -179,6 +183,9 @@ impl MethodArgs {
         }
         if let Some(w) = self.w_goal {
             m.ipso.w_goal = w;
+        }
+        if self.swept_agent {
+            m.swept_agent = true;
         }
         if let Some(k) = self.sample_pick {
             m.ipso.sample_pick = k;

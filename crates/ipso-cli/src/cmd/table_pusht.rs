@@ -64,8 +64,8 @@ enum Extras {
     None,
     /// The policy-sample variants.
     Variants,
-    /// The variants, the goal distance in CEM's objective and the goal pick of the policy's
-    /// draws.
+    /// The variants, the goal distance in CEM's objective, the goal pick of the policy's
+    /// draws and the swept agent check.
     Goal,
 }
 
@@ -149,9 +149,9 @@ const COLUMNS: [Column; 13] = [
 
 /// The settings of a column: the table's, and for a variants column also 8 random-walk copies
 /// of each policy sample at 10 px per step (`configs/methods/pusht_variants_wide.toml`), for a
-/// goal column those and the goal terms, `w_goal = 0.005` and `sample_pick = "goal"`
-/// (`configs/methods/pusht_goal.toml`), each where the table's settings leave it unset
-/// (all chosen on seeds 5 and 6).
+/// goal column those, the goal terms, `w_goal = 0.005` and `sample_pick = "goal"`, and the
+/// swept agent check (`configs/methods/pusht_goal.toml`), each where the table's settings
+/// leave it unset (all chosen on seeds 5 and 6).
 fn column_settings(settings: &MethodArgs, extras: Extras) -> MethodArgs {
     let mut s = settings.clone();
     if extras != Extras::None {
@@ -161,6 +161,7 @@ fn column_settings(settings: &MethodArgs, extras: Extras) -> MethodArgs {
     if extras == Extras::Goal {
         s.w_goal = s.w_goal.or(Some(0.005));
         s.sample_pick = s.sample_pick.or(Some(SamplePick::Goal));
+        s.swept_agent = true;
     }
     s
 }
@@ -286,6 +287,7 @@ mod tests {
             (goal.ipso.w_goal, goal.ipso.sample_pick),
             (0.005, SamplePick::Goal)
         );
+        assert!(goal.swept_agent && !on.swept_agent);
         assert_eq!(shipped_file("pusht_goal"), goal);
         assert_eq!(off.ipso.w_goal, 0.0);
         // Every column writes to its own directory.
