@@ -1,8 +1,8 @@
 //! `ipso table pusht`: the PushT row of Table 1 — Policy, Planner, IPSO (keypoint model), PHR,
 //! Guided, Policy without obstacle — plus the model-error rows (IPSO and PHR with the weak
 //! keypoint model), the simulator-oracle row, IPSO with the policy-sample variants and IPSO
-//! with the variants and the goal terms (both models), on the same seeded trials, as markdown and JSON with the reference paper's numbers
-//! beside ours. Each column resumes independently.
+//! with the variants and the goal terms (both models), on the same seeded trials, as markdown
+//! and JSON with the reference paper's numbers beside ours. Each column resumes independently.
 
 use super::eval_pusht::{EvalPushTArgs, evaluate};
 use super::methods::MethodArgs;

@@ -64,6 +64,12 @@ impl Obstacle {
         (dx * dx + dy * dy).sqrt() - self.radius
     }
 
+    /// Signed distance from the obstacle's rim to the nearest point of segment `a`–`b`
+    /// (negative when the segment enters the disc): a moving point's clearance over one step.
+    pub fn segment_signed_distance(&self, a: P2, b: P2) -> f64 {
+        segment_distance(self.center, a, b) - self.radius
+    }
+
     /// True when the agent disc (centre, radius) or the block overlaps the obstacle.
     pub fn touches(&self, agent: P2, agent_radius: f64, block: &Pose) -> bool {
         self.signed_distance(agent) < agent_radius

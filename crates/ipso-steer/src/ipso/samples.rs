@@ -26,12 +26,15 @@ impl<C: TaskCost> IpsoController<C> {
         if n <= 1 || self.cfg.sample_pick == SamplePick::First {
             return Ok(&seqs[..per]);
         }
-        let mut norm = seqs.to_vec();
-        p.normalize_actions(&mut norm);
+        let normalized = || {
+            let mut norm = seqs.to_vec();
+            p.normalize_actions(&mut norm);
+            norm
+        };
         let costs = match self.cfg.sample_pick {
             SamplePick::Aligned => {
                 let cond = p.normalize_obs(obs)?;
-                alignment_cost(p, &cond, &norm, &self.cfg.alignment, rng)
+                alignment_cost(p, &cond, &normalized(), &self.cfg.alignment, rng)
             }
             SamplePick::Goal | SamplePick::GoalMargin => {
                 // Free draws first (a violating one only when none is free), then the nearest
@@ -51,7 +54,7 @@ impl<C: TaskCost> IpsoController<C> {
                     })
                     .collect()
             }
-            _ => medoid_costs(&norm, per),
+            _ => medoid_costs(&normalized(), per),
         };
         let k = crate::phr::argmin_first(&costs);
         Ok(&seqs[k * per..(k + 1) * per])

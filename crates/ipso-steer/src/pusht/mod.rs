@@ -15,9 +15,9 @@ mod redirect;
 
 use crate::maze::EnvCost;
 use ipso_dynamics::DynamicsModel;
-use ipso_envs::pusht::Obstacle;
 use ipso_envs::pusht::keypoints::{KEYPOINT_OBS_DIM, pose_from_obs};
 use ipso_envs::pusht::obstacle::t_signed_distance;
+use ipso_envs::pusht::{Obstacle, Pose};
 
 /// The environment cost of PushT with run-time obstacles, over a planning model `D` whose
 /// predicted steps are 20-wide keypoint observations.
@@ -41,26 +41,30 @@ pub struct PushTObstacleCost<D> {
     pub swept: bool,
 }
 
-/// The point of segment `a`–`b` nearest `c`.
-fn nearest_on_segment(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> [f64; 2] {
-    let d = [b[0] - a[0], b[1] - a[1]];
-    let len2 = d[0] * d[0] + d[1] * d[1];
-    let t = if len2 > 0.0 {
-        (((c[0] - a[0]) * d[0] + (c[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
+/// Clearances of one predicted step to one obstacle: (agent disc, block T), px (negative =
+/// overlapping). With `prev` (the agent's position before this step) the agent's is the
+/// clearance of its whole step, from `prev` to `agent`.
+fn clearances(
+    o: &Obstacle,
+    pose: &Pose,
+    agent: [f64; 2],
+    prev: Option<[f64; 2]>,
+    agent_radius: f64,
+) -> (f64, f64) {
+    let agent_clearance = match prev {
+        Some(p) => o.segment_signed_distance(p, agent),
+        None => o.signed_distance(agent),
     };
-    [a[0] + t * d[0], a[1] + t * d[1]]
+    (
+        agent_clearance - agent_radius,
+        t_signed_distance(o.center, pose) - o.radius,
+    )
 }
 
-/// Clearances of one predicted step to one obstacle: (agent disc, block T), px (negative =
-/// overlapping).
-fn clearances(o: &Obstacle, obs: &[f64], agent_radius: f64) -> (f64, f64) {
-    let (pose, agent) = pose_from_obs(obs);
-    (
-        o.signed_distance(agent) - agent_radius,
-        t_signed_distance(o.center, &pose) - o.radius,
-    )
+/// The agent's position in a planning state (the last two values of its current observation).
+fn current_agent(plan_state: &[f64]) -> [f64; 2] {
+    let w = KEYPOINT_OBS_DIM;
+    [plan_state[2 * w - 2], plan_state[2 * w - 1]]
 }
 
 /// Mean distance of the 9 block keypoints of a keypoint observation to `goal`'s, px.
@@ -96,13 +100,9 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
                 let mut prev = start;
                 for obs in traj.chunks_exact(w) {
                     let mut touched = false;
-                    let agent = [obs[w - 2], obs[w - 1]];
+                    let (pose, agent) = pose_from_obs(obs);
                     for o in &self.obstacles {
-                        let (mut da, db) = clearances(o, obs, self.agent_radius);
-                        if let Some(p) = prev {
-                            let q = nearest_on_segment(p, agent, o.center);
-                            da = da.min(o.signed_distance(q) - self.agent_radius);
-                        }
+                        let (da, db) = clearances(o, &pose, agent, prev, self.agent_radius);
                         touched |= da < 0.0 || db < 0.0;
                         c.margin += (self.margin - da.min(db)).max(0.0);
                     }
@@ -143,9 +143,8 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
         }
         let mut pred = Vec::new();
         self.dynamics.predict(state, &tail, h, &mut pred);
-        let w = KEYPOINT_OBS_DIM;
         let start =
-            (self.swept && state.len() >= 2 * w).then(|| [state[2 * w - 2], state[2 * w - 1]]);
+            (self.swept && state.len() >= 2 * KEYPOINT_OBS_DIM).then(|| current_agent(state));
         self.cost_of_paths(start, &pred, h)
     }
 }
@@ -169,10 +168,7 @@ impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost
         horizon: usize,
         rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Vec<Vec<f32>> {
-        // The agent is the last two values of the current observation.
-        let w = KEYPOINT_OBS_DIM;
-        let agent = [plan_state[2 * w - 2], plan_state[2 * w - 1]];
-        crate::cost::radial_targets(agent, spec, horizon, rng)
+        crate::cost::radial_targets(current_agent(plan_state), spec, horizon, rng)
     }
 
     fn redirects(&self) -> bool {
