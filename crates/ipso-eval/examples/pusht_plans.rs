@@ -191,6 +191,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             agent_radius: params.agent_radius,
             margin,
             goal: Some(world_keypoints(&params.goal())),
+            finish: Some((params.goal(), params.success_threshold)),
             swept: false,
         };
         let inner =

@@ -62,6 +62,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         agent_radius: params.agent_radius,
         margin: 10.0,
         goal: Some(world_keypoints(&params.goal())),
+        finish: Some((params.goal(), params.success_threshold)),
         swept: false,
     };
     let mut ctrl = Logged {

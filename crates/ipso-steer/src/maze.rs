@@ -27,7 +27,7 @@ pub struct MazeObstacleCost {
     pub extent: [f64; 2],
 }
 
-/// G, the smooth margin penalty and the goal distance of one sequence.
+/// G, the smooth margin penalty, the goal distance and the predicted finish of one sequence.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EnvCost {
     /// Number of predicted steps touching an obstacle.
@@ -37,6 +37,10 @@ pub struct EnvCost {
     /// How far the predicted end of the sequence is from the task's goal (task units; 0 for a
     /// task cost that is not given a goal, as the maze's): what IPSO's `w_goal` weighs.
     pub goal: f64,
+    /// The first predicted step (0-based, counted from the first predicted one) at which the
+    /// task is predicted done (PushT: the fitted block pose covers the goal past the success
+    /// threshold); None when it is not, or when the task cost does not report it.
+    pub finish: Option<usize>,
 }
 
 impl MazeObstacleCost {

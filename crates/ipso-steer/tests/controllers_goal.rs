@@ -1,6 +1,7 @@
 //! IPSO's goal term (`w_goal`): with a task cost that reports the distance of a sequence's
 //! predicted end from a goal, CEM's plans end nearer that goal; a cost without one refuses the
-//! weight; the planner baseline ignores it; a goal pick executes the draw ending nearest it.
+//! weight; the planner baseline ignores it; a goal pick executes the draw ending nearest it,
+//! a finish pick the one predicted to finish soonest.
 
 mod common;
 
@@ -12,25 +13,33 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 /// The maze cost with a goal point: the goal distance is how far the agent ends (its position
-/// plus the executed displacements from step `from`) from `target`, cells.
+/// plus the executed displacements from step `from`) from `target`, cells; the task counts as
+/// finished at the first predicted step the agent is more than `.2` cells from where it
+/// started (0: never).
 #[derive(Clone)]
-struct WithGoal(MazeObstacleCost, [f64; 2]);
+struct WithGoal(MazeObstacleCost, [f64; 2], f64);
 
-/// Where raw displacements `seq` (from step `from`) take the agent from `pos`.
-fn end_of(seq: &[f32], pos: &[f64], from: usize) -> [f64; 2] {
+/// Where raw displacements `seq` (from step `from`) take the agent from `pos`, step by step.
+fn path_of(seq: &[f32], pos: &[f64], from: usize) -> Vec<[f64; 2]> {
     seq.chunks_exact(2)
         .skip(from)
-        .fold([pos[0], pos[1]], |p, a| {
-            [p[0] + a[0] as f64, p[1] + a[1] as f64]
+        .scan([pos[0], pos[1]], |p, a| {
+            *p = [p[0] + a[0] as f64, p[1] + a[1] as f64];
+            Some(*p)
         })
+        .collect()
 }
 
 impl TaskCost for WithGoal {
     fn evaluate(&self, pos: &[f64], raw: &[f32], horizon: usize, from: usize) -> Vec<EnvCost> {
         let mut out = self.0.evaluate(pos, raw, horizon, from);
         for (c, seq) in out.iter_mut().zip(raw.chunks_exact(horizon * 2)) {
-            let e = end_of(seq, pos, from);
+            let path = path_of(seq, pos, from);
+            let e = path.last().copied().unwrap_or([pos[0], pos[1]]);
             c.goal = (e[0] - self.1[0]).hypot(e[1] - self.1[1]);
+            c.finish = path
+                .iter()
+                .position(|q| self.2 > 0.0 && (q[0] - pos[0]).hypot(q[1] - pos[1]) > self.2);
         }
         out
     }
@@ -67,7 +76,7 @@ fn a_goal_weight_takes_plans_nearer_the_goal_and_the_planner_ignores_it() {
             state[0] + 2.0 * (g[1] - agent[1]).signum() as f64,
             state[1] - 2.0,
         ];
-        let c = WithGoal(cost(&[ahead]), target);
+        let c = WithGoal(cost(&[ahead]), target, 0.0);
         let o = obs(agent, g);
         for seed in 0..3u64 {
             let mut dist = [0.0; 2];
@@ -114,12 +123,14 @@ fn a_goal_weight_takes_plans_nearer_the_goal_and_the_planner_ignores_it() {
 }
 
 #[test]
-fn a_goal_pick_executes_the_free_draw_that_ends_nearest_the_goal() {
+fn goal_picks_execute_the_hand_ranked_free_draw() {
     use ipso_steer::ipso::SamplePick;
     let p = policy();
     let per = p.horizon() * p.action_dim();
-    let mut not_first = [0; 2];
-    for (k, pick) in [SamplePick::Goal, SamplePick::GoalMargin]
+    let mut not_first = [0; 3];
+    // Decisions where the finish pick executes another draw than the goal pick.
+    let mut finish_differs = 0;
+    for (k, pick) in [SamplePick::Goal, SamplePick::GoalMargin, SamplePick::Finish]
         .into_iter()
         .enumerate()
     {
@@ -134,29 +145,45 @@ fn a_goal_pick_executes_the_free_draw_that_ends_nearest_the_goal() {
             let target = [2.0 * state[0] - g[0] as f64, 2.0 * state[1] - g[1] as f64];
             let o = obs(agent, g);
             for cells in [vec![], vec![ahead]] {
-                let c = WithGoal(cost(&cells), target);
+                let c = WithGoal(cost(&cells), target, 1.5);
                 for seed in 0..3u64 {
                     // The controller's first use of its generator is drawing the policy samples.
                     let draws = p
                         .sample(&o, cfg.policy_samples, &mut ChaCha8Rng::seed_from_u64(seed))
                         .unwrap();
                     // Hand-ranked: free draws first, then the goal distance (goal_margin: plus
-                    // the margin penalty, both weighted as in CEM's objective).
-                    let rank: Vec<f64> = c
-                        .evaluate(&state, &draws, p.horizon(), 1)
-                        .iter()
-                        .map(|e| {
-                            let r = match pick {
-                                SamplePick::Goal => e.goal,
-                                _ => cfg.w_goal * e.goal + cfg.w_margin * e.margin,
-                            };
-                            r + if e.violations > 0.0 { 1e12 } else { 0.0 }
-                        })
+                    // the margin penalty, both weighted as in CEM's objective; finish: the
+                    // draws that finish come first, the soonest first).
+                    let env = c.evaluate(&state, &draws, p.horizon(), 1);
+                    let free: Vec<usize> = (0..env.len())
+                        .filter(|&i| env[i].violations == 0.0)
                         .collect();
-                    let best = (0..rank.len())
-                        .min_by(|&x, &y| rank[x].total_cmp(&rank[y]))
-                        .unwrap();
+                    let pool = if free.is_empty() {
+                        (0..env.len()).collect()
+                    } else {
+                        free
+                    };
+                    let by = |key: &dyn Fn(&EnvCost) -> f64| {
+                        *pool
+                            .iter()
+                            .min_by(|&&x, &&y| key(&env[x]).total_cmp(&key(&env[y])))
+                            .unwrap()
+                    };
+                    let nearest = by(&|e: &EnvCost| e.goal);
+                    let best = match pick {
+                        SamplePick::Goal => nearest,
+                        SamplePick::GoalMargin => {
+                            by(&|e: &EnvCost| cfg.w_goal * e.goal + cfg.w_margin * e.margin)
+                        }
+                        _ if pool.iter().any(|&i| env[i].finish.is_some()) => {
+                            by(&|e: &EnvCost| e.finish.map_or(f64::INFINITY, |s| s as f64))
+                        }
+                        _ => nearest,
+                    };
                     not_first[k] += usize::from(best != 0);
+                    if pick == SamplePick::Finish {
+                        finish_differs += usize::from(best != nearest);
+                    }
                     let mut ctrl =
                         IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso)
                             .unwrap();
@@ -178,5 +205,9 @@ fn a_goal_pick_executes_the_free_draw_that_ends_nearest_the_goal() {
     assert!(
         not_first.iter().all(|&n| n >= 6),
         "the picked draw was not the first in {not_first:?} of 24 only"
+    );
+    assert!(
+        finish_differs >= 3,
+        "the finish pick differs from the goal pick in {finish_differs} of 24 only"
     );
 }

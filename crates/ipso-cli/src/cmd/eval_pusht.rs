@@ -168,6 +168,7 @@ fn pusht_controller(
         agent_radius: params.agent_radius,
         margin: s.margin,
         goal: Some(world_keypoints(&params.goal())),
+        finish: Some((params.goal(), params.success_threshold)),
         swept: s.swept_agent,
     };
     let ipso = |objective| -> Result<Box<dyn Controller>> {

@@ -131,7 +131,7 @@ pub struct MethodArgs {
     #[arg(long)]
     pub swept_agent: bool,
     /// Override IPSO's `sample_pick` (which policy draw a replan checks: first, aligned,
-    /// medoid, goal or goal_margin).
+    /// medoid, goal, goal_margin or finish).
     #[arg(long, value_parser = parse_sample_pick)]
     pub sample_pick: Option<SamplePick>,
     /// Override IPSO's `project_level` (proposals pulled towards the policy; 0: off).
@@ -233,7 +233,9 @@ impl MethodArgs {
 fn parse_sample_pick(s: &str) -> Result<SamplePick, String> {
     SamplePick::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s))
         .map_err(|_| {
-            format!("`{s}` is not a sample pick (first, aligned, medoid, goal, goal_margin)")
+            format!(
+                "`{s}` is not a sample pick (first, aligned, medoid, goal, goal_margin, finish)"
+            )
         })
 }
 

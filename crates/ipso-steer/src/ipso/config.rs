@@ -136,12 +136,25 @@ pub enum SamplePick {
     /// penalty, the environment terms of CEM's objective: a draw that skims the obstacle,
     /// where the planning model's error matters most, loses to one that keeps clear.
     GoalMargin,
+    /// As `Goal`, but a free draw predicted to finish the task ([`crate::EnvCost::finish`])
+    /// comes before every other, the soonest finish first: the success test itself, where the
+    /// goal distance of the last predicted step only approaches it.
+    Finish,
 }
 
 impl SamplePick {
     /// True for the default (left out of records).
     fn is_first(&self) -> bool {
         *self == SamplePick::First
+    }
+
+    /// Whether the pick ranks the draws by the task cost's goal terms (`goal`, `goal_margin`,
+    /// `finish`): they need a task cost with a goal, and take one draw in a redirected frame.
+    pub fn uses_goal(&self) -> bool {
+        matches!(
+            self,
+            SamplePick::Goal | SamplePick::GoalMargin | SamplePick::Finish
+        )
     }
 }
 

@@ -92,11 +92,10 @@ impl<C: TaskCost> IpsoController<C> {
             "this task has no target in its observation to redirect (use 0)",
         )?;
         crate::check(
-            !matches!(cfg.sample_pick, SamplePick::Goal | SamplePick::GoalMargin)
-                || cost.has_goal(),
+            !cfg.sample_pick.uses_goal() || cost.has_goal(),
             "ipso.sample_pick",
-            "\"goal\" and \"goal_margin\" need a task cost that reports the goal distance \
-             (use \"first\")",
+            "\"goal\", \"goal_margin\" and \"finish\" need a task cost that reports the goal \
+             distance (use \"first\")",
         )?;
         crate::check(
             cfg.w_goal == 0.0 || cost.has_goal(),
@@ -161,9 +160,11 @@ impl<C: TaskCost> IpsoController<C> {
         let p = self.policy.clone();
         // Its draws are in the redirected frame, where the goal distance means nothing: a
         // goal pick takes the first.
-        let n = match self.cfg.sample_pick {
-            SamplePick::First | SamplePick::Goal | SamplePick::GoalMargin => 1,
-            _ => self.cfg.policy_samples.max(1),
+        let pick = self.cfg.sample_pick;
+        let n = if pick == SamplePick::First || pick.uses_goal() {
+            1
+        } else {
+            self.cfg.policy_samples.max(1)
         };
         let seqs = p.sample(&obs, n, ctx.rng)?;
         let mut seq = self

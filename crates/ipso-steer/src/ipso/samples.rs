@@ -1,6 +1,7 @@
 //! What IPSO does with the policy's own samples: checking them against the obstacle, picking
 //! the one a replan executes (the first, the best-aligned, the medoid of the draws
-//! ([`medoid_costs`]) or the free one ending nearest the goal), and perturbed copies that join
+//! ([`medoid_costs`]), the free one ending nearest the goal or predicted to finish soonest),
+//! and perturbed copies that join
 //! the planner's proposals ([`random_walk_variant`]).
 
 use super::{IpsoController, SamplePick};
@@ -36,9 +37,10 @@ impl<C: TaskCost> IpsoController<C> {
                 let cond = p.normalize_obs(obs)?;
                 alignment_cost(p, &cond, &normalized(), &self.cfg.alignment, rng)
             }
-            SamplePick::Goal | SamplePick::GoalMargin => {
-                // Free draws first (a violating one only when none is free), then the nearest
-                // the goal (with the margin term too, weighed as in CEM's objective).
+            pick if pick.uses_goal() => {
+                // Free draws first (a violating one only when none is free), then (finish) the
+                // ones predicted to finish, soonest first, then the nearest the goal (with the
+                // margin term too, weighed as in CEM's objective).
                 let env = self
                     .cost
                     .evaluate(plan_state, seqs, p.horizon(), p.meta.obs_steps - 1);
@@ -47,8 +49,12 @@ impl<C: TaskCost> IpsoController<C> {
                     .map(|e| {
                         let blocked = e.violations > cfg.threshold;
                         let rank = match cfg.sample_pick {
-                            SamplePick::Goal => e.goal,
-                            _ => cfg.w_goal * e.goal + cfg.w_margin * e.margin,
+                            SamplePick::GoalMargin => cfg.w_goal * e.goal + cfg.w_margin * e.margin,
+                            SamplePick::Finish => match e.finish {
+                                Some(step) => step as f64 - 1e9,
+                                None => e.goal,
+                            },
+                            _ => e.goal,
                         };
                         rank + if blocked { 1e12 } else { 0.0 }
                     })

@@ -7,7 +7,8 @@
 //! clearance the smaller of the agent's and the block's signed distance to each obstacle,
 //! gives CEM a slope to follow. Given the goal's keypoints, it also reports the goal distance
 //! (the last predicted step's mean block-keypoint distance to them), which IPSO's `w_goal` and
-//! goal pick use. Predictions start from the planning state with the first executed step
+//! goal pick use; given the goal pose, the predicted finish (the first predicted step past the
+//! success coverage), which the finish pick uses. Predictions start from the planning state with the first executed step
 //! (index `from` of each sequence), as in [`crate::maze`]. The redirected observations live in
 //! `redirect.rs`.
 
@@ -15,6 +16,7 @@ mod redirect;
 
 use crate::maze::EnvCost;
 use ipso_dynamics::DynamicsModel;
+use ipso_envs::pusht::coverage::coverage;
 use ipso_envs::pusht::keypoints::{KEYPOINT_OBS_DIM, pose_from_obs};
 use ipso_envs::pusht::obstacle::t_signed_distance;
 use ipso_envs::pusht::{Obstacle, Pose};
@@ -34,6 +36,10 @@ pub struct PushTObstacleCost<D> {
     /// The goal's 9 world keypoints, when the cost reports the goal distance (the mean
     /// distance of the last predicted step's block keypoints to these, px); None: 0.
     pub goal: Option<[[f64; 2]; 9]>,
+    /// The goal pose and the success coverage, when the cost reports the predicted finish
+    /// ([`EnvCost::finish`]: the first predicted step whose fitted block pose covers the goal
+    /// by more than this); None: never.
+    pub finish: Option<(Pose, f64)>,
     /// Check the agent disc along the segment from its previous predicted position (the
     /// planning state's, for the first step) to each predicted one, not only at the predicted
     /// positions: the environment checks contact after every substep, so a disc passing the
@@ -98,9 +104,15 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
             .map(|traj| {
                 let mut c = EnvCost::default();
                 let mut prev = start;
-                for obs in traj.chunks_exact(w) {
+                for (step, obs) in traj.chunks_exact(w).enumerate() {
                     let mut touched = false;
                     let (pose, agent) = pose_from_obs(obs);
+                    if let Some((goal, need)) = &self.finish
+                        && c.finish.is_none()
+                        && coverage(&pose, goal) > *need
+                    {
+                        c.finish = Some(step);
+                    }
                     for o in &self.obstacles {
                         let (da, db) = clearances(o, &pose, agent, prev, self.agent_radius);
                         touched |= da < 0.0 || db < 0.0;
@@ -228,6 +240,7 @@ mod tests {
             agent_radius: 15.0,
             margin: 10.0,
             goal: None,
+            finish: None,
             swept: false,
         }
     }
@@ -297,6 +310,65 @@ mod tests {
         let r = c.evaluate(&st, &both, 16, 0);
         assert!((r[1].goal - 100.0).abs() < 1e-6, "{:?}", r[1]);
         assert!(r[0].goal < 90.0, "{:?}", r[0]);
+    }
+
+    /// A model whose block slides 1 px along +x per step (nothing else moves).
+    struct Creep;
+
+    impl DynamicsModel for Creep {
+        fn state_dim(&self) -> usize {
+            NoMotion.state_dim()
+        }
+        fn predicted_dim(&self) -> usize {
+            KEYPOINT_OBS_DIM
+        }
+        fn action_dim(&self) -> usize {
+            2
+        }
+        fn predict(&self, state: &[f64], actions: &[f32], horizon: usize, out: &mut Vec<f64>) {
+            NoMotion.predict(state, actions, horizon, out);
+            for (k, obs) in out.chunks_exact_mut(KEYPOINT_OBS_DIM).enumerate() {
+                for x in obs[..18].iter_mut().step_by(2) {
+                    *x += (k % horizon + 1) as f64;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_finish_is_the_first_predicted_step_past_the_success_coverage() {
+        // The T (3600 px² bar, 120 wide, plus a 2700 px² stem, 90 tall) shifted d px along x
+        // from the goal loses d·(30 + 90) px² of 6300: 2 px covers 0.962, 3 px 0.943.
+        let goal = Pose::new(256.0, 256.0, 0.0);
+        let at = |dx: f64| {
+            let o = keypoint_obs(&Pose::new(256.0 - dx, 256.0, goal.angle), [450.0, 60.0]);
+            planning_state(&o, &o, [0.0, 0.0])
+        };
+        let mut c = cost(NoMotion, [60.0, 450.0]);
+        let still = [450.0f32, 60.0, 450.0, 60.0, 450.0, 60.0];
+        assert_eq!(
+            c.evaluate(&at(0.0), &still, 3, 0)[0].finish,
+            None,
+            "not asked"
+        );
+        c.finish = Some((goal, 0.95));
+        fn finish<D: DynamicsModel>(c: &PushTObstacleCost<D>, st: &[f64]) -> Option<usize> {
+            c.evaluate(st, &[450.0, 60.0, 450.0, 60.0, 450.0, 60.0], 3, 0)[0].finish
+        }
+        assert_eq!(finish(&c, &at(0.0)), Some(0));
+        assert_eq!(finish(&c, &at(2.0)), Some(0));
+        assert_eq!(finish(&c, &at(3.0)), None);
+        // Sliding 1 px a step towards the goal: from 4 px off, 3 px after the first predicted
+        // step, 2 px after the second; from 2 px off it is done at once.
+        let mut c = cost(Creep, [60.0, 450.0]);
+        c.finish = Some((goal, 0.95));
+        assert_eq!(finish(&c, &at(4.0)), Some(1));
+        assert_eq!(finish(&c, &at(2.0)), Some(0));
+        assert_eq!(finish(&c, &at(6.0)), None, "3 px off after the last step");
+        // Two sequences at once: each has its own finish.
+        let two: Vec<f32> = still.iter().chain(&still).copied().collect();
+        let r = c.evaluate(&at(4.0), &two, 3, 0);
+        assert_eq!((r[0].finish, r[1].finish), (Some(1), Some(1)));
     }
 
     /// A model whose agent arrives at each target at once (nothing else moves).
