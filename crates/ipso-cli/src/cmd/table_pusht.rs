@@ -1,8 +1,9 @@
 //! `ipso table pusht`: the PushT row of Table 1 — Policy, Planner, IPSO (keypoint model), PHR,
 //! Guided, Policy without obstacle — plus the model-error rows (IPSO and PHR with the weak
-//! keypoint model), the simulator-oracle row, IPSO with the policy-sample variants and IPSO
-//! with the variants and the goal terms (both models), on the same seeded trials, as markdown
-//! and JSON with the reference paper's numbers beside ours. Each column resumes independently.
+//! keypoint model), the simulator-oracle row, and IPSO with the terms beyond the reference
+//! method (policy-sample variants, goal terms, finish pick; all three models), on the same
+//! seeded trials, as markdown and JSON with the reference paper's numbers beside ours. Each
+//! column resumes independently.
 
 use super::eval_pusht::{EvalPushTArgs, evaluate};
 use super::methods::MethodArgs;
@@ -62,11 +63,10 @@ struct Column {
 enum Extras {
     /// Nothing.
     None,
-    /// The policy-sample variants.
-    Variants,
-    /// The variants, the goal distance in CEM's objective, the goal pick of the policy's
-    /// draws and the swept agent check.
-    Goal,
+    /// The terms beyond the reference method (`configs/methods/pusht_finish.toml`): the
+    /// policy-sample variants, the goal distance in CEM's objective, the finish pick of the
+    /// policy's draws and the swept agent check.
+    Finish,
 }
 
 /// A column with an obstacle sampled by the protocol, with the given planning model.
@@ -88,7 +88,7 @@ const fn with_obstacle(
 }
 
 /// The table's columns, left to right.
-const COLUMNS: [Column; 13] = [
+const COLUMNS: [Column; 12] = [
     with_obstacle("Policy", "policy", "full", Some(13), Extras::None),
     with_obstacle("Planner", "planner", "full", Some(0), Extras::None),
     with_obstacle(
@@ -118,49 +118,39 @@ const COLUMNS: [Column; 13] = [
         Extras::None,
     ),
     with_obstacle(
-        "IPSO + variants (keypoint model)",
+        "IPSO + finish (keypoint model)",
         "ipso",
         "full",
         None,
-        Extras::Variants,
+        Extras::Finish,
     ),
     with_obstacle(
-        "IPSO + variants (weak model)",
+        "IPSO + finish (weak model)",
         "ipso",
         "weak",
         None,
-        Extras::Variants,
+        Extras::Finish,
     ),
     with_obstacle(
-        "IPSO + variants + goal (keypoint model)",
+        "IPSO + finish (simulator oracle)",
         "ipso",
-        "full",
+        "oracle",
         None,
-        Extras::Goal,
-    ),
-    with_obstacle(
-        "IPSO + variants + goal (weak model)",
-        "ipso",
-        "weak",
-        None,
-        Extras::Goal,
+        Extras::Finish,
     ),
 ];
 
-/// The settings of a column: the table's, and for a variants column also 8 random-walk copies
-/// of each policy sample at 10 px per step (`configs/methods/pusht_variants_wide.toml`), for a
-/// goal column those, the goal terms, `w_goal = 0.005` and `sample_pick = "goal"`, and the
-/// swept agent check (`configs/methods/pusht_goal.toml`), each where the table's settings
+/// The settings of a column: the table's, and for a finish column also 8 random-walk copies
+/// of each policy sample at 10 px per step, `w_goal = 0.005`, `sample_pick = "finish"` and the
+/// swept agent check (`configs/methods/pusht_finish.toml`), each where the table's settings
 /// leave it unset (all chosen on seeds 5 and 6).
 fn column_settings(settings: &MethodArgs, extras: Extras) -> MethodArgs {
     let mut s = settings.clone();
-    if extras != Extras::None {
+    if extras == Extras::Finish {
         s.policy_variants = s.policy_variants.or(Some(8));
         s.variant_std = s.variant_std.or(Some(10.0));
-    }
-    if extras == Extras::Goal {
         s.w_goal = s.w_goal.or(Some(0.005));
-        s.sample_pick = s.sample_pick.or(Some(SamplePick::Goal));
+        s.sample_pick = s.sample_pick.or(Some(SamplePick::Finish));
         s.swept_agent = true;
     }
     s
@@ -171,8 +161,7 @@ impl Column {
     fn dir(&self) -> String {
         let extra = match self.extras {
             Extras::None => "",
-            Extras::Variants => "-variants",
-            Extras::Goal => "-goal",
+            Extras::Finish => "-finish",
         };
         format!("{}{extra}-{}-{}", self.method, self.model, self.obstacles)
     }
@@ -256,47 +245,43 @@ mod tests {
     }
 
     #[test]
-    fn variant_and_goal_columns_add_their_settings_unless_the_table_sets_them() {
+    fn finish_columns_add_their_settings_unless_the_table_sets_them() {
         let plain = MethodArgs::default();
-        let on = column_settings(&plain, Extras::Variants)
+        let on = column_settings(&plain, Extras::Finish)
             .resolve(Task::PushT)
             .unwrap();
         assert_eq!((on.ipso.policy_variants, on.ipso.variant_std), (8, 10.0));
+        assert_eq!(
+            (on.ipso.w_goal, on.ipso.sample_pick),
+            (0.005, SamplePick::Finish)
+        );
+        assert!(on.swept_agent);
         // The same settings as the shipped methods file, so its runs resume here.
-        assert_eq!(shipped_file("pusht_variants_wide"), on);
+        assert_eq!(shipped_file("pusht_finish"), on);
         let off = column_settings(&plain, Extras::None)
             .resolve(Task::PushT)
             .unwrap();
-        assert_eq!(off.ipso.policy_variants, 0);
+        assert_eq!((off.ipso.policy_variants, off.ipso.w_goal), (0, 0.0));
+        assert!(!off.swept_agent);
         let given = MethodArgs {
             variant_std: Some(5.0),
+            sample_pick: Some(SamplePick::Goal),
             ..Default::default()
         };
-        let mixed = column_settings(&given, Extras::Variants)
+        let mixed = column_settings(&given, Extras::Finish)
             .resolve(Task::PushT)
             .unwrap();
         assert_eq!(
             (mixed.ipso.policy_variants, mixed.ipso.variant_std),
             (8, 5.0)
         );
-        // The goal columns: the same as the shipped goal methods file.
-        let goal = column_settings(&plain, Extras::Goal)
-            .resolve(Task::PushT)
-            .unwrap();
-        assert_eq!(
-            (goal.ipso.w_goal, goal.ipso.sample_pick),
-            (0.005, SamplePick::Goal)
-        );
-        assert!(goal.swept_agent && !on.swept_agent);
-        assert_eq!(shipped_file("pusht_goal"), goal);
-        assert_eq!(off.ipso.w_goal, 0.0);
+        assert_eq!(mixed.ipso.sample_pick, SamplePick::Goal);
         // Every column writes to its own directory.
         let mut dirs: Vec<String> = COLUMNS.iter().map(Column::dir).collect();
         dirs.sort();
         dirs.dedup();
         assert_eq!(dirs.len(), COLUMNS.len());
         assert_eq!(COLUMNS[2].dir(), "ipso-full-sampled");
-        assert_eq!(COLUMNS[9].dir(), "ipso-variants-full-sampled");
-        assert_eq!(COLUMNS[12].dir(), "ipso-goal-weak-sampled");
+        assert_eq!(COLUMNS[10].dir(), "ipso-finish-weak-sampled");
     }
 }
