@@ -223,6 +223,7 @@ mod tests {
                 holdout_fraction: 0.02,
                 holdout_min: 4,
                 project_rigid: false,
+                exact_agent: false,
                 provenance: serde_json::json!({"test": true}),
             },
             input_norm: Standardizer::fit(&rows, INPUT_DIM, 1e-3),

@@ -56,6 +56,17 @@ fn pd_step_matrix(params: &PushTParams) -> [[f64; 3]; 2] {
     ]
 }
 
+/// One env step of the PD agent on both axes: its position and velocity after driving towards
+/// `target` from `pos` at `vel` (the agent is kinematic: nothing else moves it).
+pub fn pd_step(params: &PushTParams, pos: P2, vel: P2, target: P2) -> (P2, P2) {
+    let m = pd_step_matrix(params);
+    let next = |row: [f64; 3], d: usize| row[0] * pos[d] + row[1] * vel[d] + row[2] * target[d];
+    (
+        std::array::from_fn(|d| next(m[0], d)),
+        std::array::from_fn(|d| next(m[1], d)),
+    )
+}
+
 /// The agent velocity at step t recovered from its positions at t−1 and t and the action
 /// applied at t−1 (the PD law is linear, so this is exact up to float rounding).
 pub fn agent_velocity(params: &PushTParams, prev_pos: P2, pos: P2, prev_action: P2) -> P2 {
@@ -87,6 +98,22 @@ mod tests {
             assert!(v[0].abs() + v[1].abs() > 1.0);
             p = q;
         }
+    }
+
+    #[test]
+    fn the_pd_step_is_the_env_agent() {
+        let mut env = PushT::new(PushTParams::default());
+        env.try_reset(4).unwrap();
+        let (mut p, mut v) = env.agent();
+        for a in [[100.0, 200.0], [300.0, 120.0], [310.0, 400.0]] {
+            env.try_step(a).unwrap();
+            (p, v) = pd_step(env.params(), p, v, a);
+            let (q, w) = env.agent();
+            for d in 0..2 {
+                assert!((p[d] - q[d]).abs() < 1e-9 && (v[d] - w[d]).abs() < 1e-9);
+            }
+        }
+        assert!(v[0].abs() + v[1].abs() > 1.0, "the agent moved");
     }
 
     #[test]

@@ -3,8 +3,9 @@
 
 use super::features::{FeatureKind, Standardizer, decode_target, encode_input};
 use super::mlp::Mlp;
-use super::{OBS_DIM, PLAN_STATE_DIM};
+use super::{OBS_DIM, PLAN_STATE_DIM, pd_step};
 use crate::DynamicsModel;
+use ipso_envs::pusht::PushTParams;
 use ipso_envs::pusht::keypoints::{pose_from_keypoints, world_keypoints};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -32,6 +33,12 @@ pub struct ModelConfig {
     /// fit) before feeding it back; an inference-time option.
     #[serde(default)]
     pub project_rigid: bool,
+    /// Replace each predicted agent position by the PD law's ([`super::pd_step`], from the
+    /// planning state's position and velocity): the agent is kinematic, so its path follows
+    /// from the targets alone, and the block's next inputs then see the exact agent; an
+    /// inference-time option.
+    #[serde(default)]
+    pub exact_agent: bool,
     /// How it was trained (config, data counts, time, losses); informational.
     #[serde(default)]
     pub provenance: serde_json::Value,
@@ -120,7 +127,8 @@ impl DynamicsModel for LearnedDynamics {
     }
 
     /// Autoregressive rollout, all N sequences batched per step; the velocity in the planning
-    /// state is not used (the observation difference carries the motion).
+    /// state is used only with `exact_agent` (else the observation difference carries the
+    /// motion).
     fn predict(&self, state: &[f64], actions: &[f32], horizon: usize, out: &mut Vec<f64>) {
         out.clear();
         if horizon == 0 {
@@ -135,13 +143,26 @@ impl DynamicsModel for LearnedDynamics {
             .collect();
         out.resize(n * horizon * OBS_DIM, 0.0);
         let mut a = vec![0f64; n * 2];
+        let params = PushTParams::default();
+        let w = OBS_DIM;
+        let start = (
+            [state[2 * w - 2], state[2 * w - 1]],
+            [state[2 * w], state[2 * w + 1]],
+        );
+        let mut agents = vec![start; n];
         for k in 0..horizon {
             for i in 0..n {
                 let s = (i * horizon + k) * 2;
                 a[2 * i] = actions[s] as f64;
                 a[2 * i + 1] = actions[s + 1] as f64;
             }
-            let next = self.step(&prev, &cur, &a);
+            let mut next = self.step(&prev, &cur, &a);
+            if self.config.exact_agent {
+                for (i, (pos, vel)) in agents.iter_mut().enumerate() {
+                    (*pos, *vel) = pd_step(&params, *pos, *vel, [a[2 * i], a[2 * i + 1]]);
+                    next[(i + 1) * w - 2..(i + 1) * w].copy_from_slice(pos);
+                }
+            }
             for i in 0..n {
                 let dst = (i * horizon + k) * OBS_DIM;
                 out[dst..dst + OBS_DIM].copy_from_slice(&next[i * OBS_DIM..(i + 1) * OBS_DIM]);
@@ -175,6 +196,7 @@ mod tests {
                 holdout_fraction: 0.02,
                 holdout_min: 4,
                 project_rigid,
+                exact_agent: false,
                 provenance: serde_json::Value::Null,
             },
             input_norm: ones(INPUT_DIM),
@@ -211,5 +233,42 @@ mod tests {
         let mut one = Vec::new();
         random_model(false).predict(&s, &seq[10..], 5, &mut one);
         assert_eq!(one[..], free[5 * OBS_DIM..]);
+    }
+
+    #[test]
+    fn an_exact_agent_follows_the_simulators_agent() {
+        use crate::pusht::agent_velocity;
+        use ipso_envs::pusht::PushT;
+        // The simulator's agent after two steps (for the planning state) and then 6 more.
+        let mut env = PushT::new(PushTParams::default());
+        env.try_reset(7).unwrap();
+        let first = [[220.0, 300.0], [240.0, 310.0]];
+        let mut obs = Vec::new();
+        let mut prev_pos = env.agent().0;
+        for a in first {
+            prev_pos = env.agent().0;
+            obs.push(env.try_step(a).unwrap().obs.keypoints.to_vec());
+        }
+        let vel = agent_velocity(env.params(), prev_pos, env.agent().0, first[1]);
+        let s = planning_state(&obs[0], &obs[1], vel);
+        let targets: Vec<[f64; 2]> = (1..=6).map(|k| [240.0 + 15.0 * k as f64, 320.0]).collect();
+        let seq: Vec<f32> = targets
+            .iter()
+            .flat_map(|t| [t[0] as f32, t[1] as f32])
+            .collect();
+        let mut model = random_model(false);
+        model.config.exact_agent = true;
+        let mut got = Vec::new();
+        model.predict(&s, &seq, 6, &mut got);
+        for (step, t) in got.chunks_exact(OBS_DIM).zip(&targets) {
+            env.try_step(*t).unwrap();
+            let (q, _) = env.agent();
+            assert!((step[18] - q[0]).abs() < 1e-6 && (step[19] - q[1]).abs() < 1e-6);
+        }
+        // Without the option the (untrained) network moves the agent somewhere else.
+        model.config.exact_agent = false;
+        model.predict(&s, &seq, 6, &mut got);
+        let (q, _) = env.agent();
+        assert!((got[5 * OBS_DIM + 18] - q[0]).abs() > 1.0);
     }
 }

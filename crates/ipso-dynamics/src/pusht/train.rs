@@ -42,6 +42,9 @@ pub struct DynamicsTrainConfig {
     /// Saved into the model: snap predicted keypoints onto a rigid T during rollouts.
     #[serde(default)]
     pub project_rigid: bool,
+    /// Saved into the model: roll the agent out with the PD law instead of the network.
+    #[serde(default)]
+    pub exact_agent: bool,
     /// How many times the training demonstrations are repeated in the data.
     #[serde(default = "one")]
     pub demo_repeat: usize,
@@ -253,6 +256,7 @@ pub fn train(
             holdout_fraction: cfg.holdout_fraction,
             holdout_min: cfg.holdout_min,
             project_rigid: cfg.project_rigid,
+            exact_agent: cfg.exact_agent,
             provenance,
         },
         input_norm,

@@ -312,29 +312,6 @@ mod tests {
         assert!(r[0].goal < 90.0, "{:?}", r[0]);
     }
 
-    /// A model whose block slides 1 px along +x per step (nothing else moves).
-    struct Creep;
-
-    impl DynamicsModel for Creep {
-        fn state_dim(&self) -> usize {
-            NoMotion.state_dim()
-        }
-        fn predicted_dim(&self) -> usize {
-            KEYPOINT_OBS_DIM
-        }
-        fn action_dim(&self) -> usize {
-            2
-        }
-        fn predict(&self, state: &[f64], actions: &[f32], horizon: usize, out: &mut Vec<f64>) {
-            NoMotion.predict(state, actions, horizon, out);
-            for (k, obs) in out.chunks_exact_mut(KEYPOINT_OBS_DIM).enumerate() {
-                for x in obs[..18].iter_mut().step_by(2) {
-                    *x += (k % horizon + 1) as f64;
-                }
-            }
-        }
-    }
-
     #[test]
     fn the_finish_is_the_first_predicted_step_past_the_success_coverage() {
         // The T (3600 px² bar, 120 wide, plus a 2700 px² stem, 90 tall) shifted d px along x
@@ -360,7 +337,7 @@ mod tests {
         assert_eq!(finish(&c, &at(3.0)), None);
         // Sliding 1 px a step towards the goal: from 4 px off, 3 px after the first predicted
         // step, 2 px after the second; from 2 px off it is done at once.
-        let mut c = cost(Creep, [60.0, 450.0]);
+        let mut c = cost(CREEP, [60.0, 450.0]);
         c.finish = Some((goal, 0.95));
         assert_eq!(finish(&c, &at(4.0)), Some(1));
         assert_eq!(finish(&c, &at(2.0)), Some(0));
@@ -371,10 +348,11 @@ mod tests {
         assert_eq!((r[0].finish, r[1].finish), (Some(1), Some(1)));
     }
 
-    /// A model whose agent arrives at each target at once (nothing else moves).
-    struct Teleport;
+    /// A test model: nothing moves, then `.0` edits each predicted step (its index from the
+    /// first predicted one, the observation, the step's action).
+    struct Scripted(fn(usize, &mut [f64], &[f32]));
 
-    impl DynamicsModel for Teleport {
+    impl DynamicsModel for Scripted {
         fn state_dim(&self) -> usize {
             NoMotion.state_dim()
         }
@@ -386,15 +364,28 @@ mod tests {
         }
         fn predict(&self, state: &[f64], actions: &[f32], horizon: usize, out: &mut Vec<f64>) {
             NoMotion.predict(state, actions, horizon, out);
-            for (obs, a) in out
+            for (k, (obs, a)) in out
                 .chunks_exact_mut(KEYPOINT_OBS_DIM)
                 .zip(actions.chunks_exact(2))
+                .enumerate()
             {
-                obs[18] = a[0] as f64;
-                obs[19] = a[1] as f64;
+                (self.0)(k % horizon, obs, a);
             }
         }
     }
+
+    /// The agent arrives at each target at once.
+    const TELEPORT: Scripted = Scripted(|_, obs, a| {
+        obs[18] = a[0] as f64;
+        obs[19] = a[1] as f64;
+    });
+
+    /// The block slides 1 px along +x per step.
+    const CREEP: Scripted = Scripted(|k, obs, _| {
+        for x in obs[..18].iter_mut().step_by(2) {
+            *x += (k + 1) as f64;
+        }
+    });
 
     #[test]
     fn a_swept_agent_touches_an_obstacle_it_passes_between_two_steps() {
@@ -403,7 +394,7 @@ mod tests {
         let o = keypoint_obs(&Pose::new(90.0, 60.0, 0.0), [200.0, 300.0]);
         let st = planning_state(&o, &o, [0.0, 0.0]);
         let jumps = [300.0f32, 300.0, 350.0, 300.0];
-        let mut c = cost(Teleport, [250.0, 300.0]);
+        let mut c = cost(TELEPORT, [250.0, 300.0]);
         let at_steps = c.evaluate(&st, &jumps, 2, 0)[0];
         assert_eq!(at_steps, EnvCost::default());
         c.swept = true;
@@ -413,7 +404,7 @@ mod tests {
         assert!((swept.margin - 45.0).abs() < 1e-9, "{swept:?}");
         // Without a start (predictions alone) nothing is swept.
         let mut pred = Vec::new();
-        Teleport.predict(&st, &jumps, 2, &mut pred);
+        TELEPORT.predict(&st, &jumps, 2, &mut pred);
         assert_eq!(c.cost_of_predictions(&pred, 2)[0], at_steps);
         // A jump that stays clear is clear swept too.
         let aside = [200.0f32, 350.0, 300.0, 350.0];
