@@ -115,17 +115,27 @@ fn bad_configs_and_missing_inputs() {
     );
 }
 
-/// The mean error columns (1, 8, 16 steps) of the row whose name starts with `name`.
+/// The mean block error columns (1, 8, 16 steps) of the row whose name starts with `name`.
 fn means(table: &str, name: &str) -> [f64; 3] {
+    let c = cells(table, name);
+    [c[0], c[2], c[4]]
+}
+
+/// The mean agent error columns (1, 8, 16 steps) of the row whose name starts with `name`.
+fn agent_means(table: &str, name: &str) -> [f64; 3] {
+    let c = cells(table, name);
+    [c[6], c[7], c[8]]
+}
+
+/// The numbers of the row whose name starts with `name`.
+fn cells(table: &str, name: &str) -> Vec<f64> {
     let row = table
         .lines()
         .find(|l| l.starts_with(&format!("| {name}")))
         .unwrap_or_else(|| panic!("no row {name} in\n{table}"));
-    let cells: Vec<f64> = row
-        .split('|')
+    row.split('|')
         .filter_map(|c| c.trim().parse().ok())
-        .collect();
-    [cells[0], cells[2], cells[4]]
+        .collect()
 }
 
 #[test]
@@ -180,4 +190,17 @@ fn training_is_reproducible_and_shipped_models_are_ordered() {
         wk[1] < still[1],
         "weak {wk:?} vs no motion {still:?} at 8 steps"
     );
+    // The agent: the simulator's is exact, standing still is far off, the models in between.
+    let (fa, sa) = (
+        agent_means(&out, &full.display().to_string()),
+        agent_means(&out, "no motion"),
+    );
+    let oa = agent_means(&out, "oracle");
+    for k in 0..3 {
+        assert!(
+            oa[k] < 0.05 && fa[k] < sa[k],
+            "oracle {oa:?}, full {fa:?}, still {sa:?}"
+        );
+    }
+    assert!(sa[1] > 10.0, "the demonstrations' agent moves: {sa:?}");
 }

@@ -1,6 +1,7 @@
 //! Open-loop prediction errors on recorded demonstrations: from every start of a held-out
 //! episode, feed the recorded actions to a model and compare its predicted block keypoints
-//! with the recorded ones after k steps; plus the "nothing moves" baseline model.
+//! with the recorded ones after k steps (and its predicted agent position with the recorded
+//! one); plus the "nothing moves" baseline model.
 
 use super::{OBS_DIM, PLAN_STATE_DIM, agent_velocity, planning_state};
 use crate::DynamicsModel;
@@ -46,6 +47,8 @@ pub struct ErrorRow {
     pub mean_px: Vec<f64>,
     /// Median over windows, per horizon.
     pub median_px: Vec<f64>,
+    /// Mean over windows of the agent position's error, per horizon.
+    pub agent_mean_px: Vec<f64>,
     /// Windows (start steps) evaluated.
     pub windows: usize,
 }
@@ -117,14 +120,22 @@ pub fn open_loop_errors(
                 .collect();
             let mut out = Vec::new();
             model.predict(state, &seq, h, &mut out);
-            horizons
+            let at = |k: usize| &out[(k - 1) * OBS_DIM..k * OBS_DIM];
+            let agent = |k: usize| {
+                let (p, q) = (at(k), &truth[k - 1]);
+                (p[18] - q[18]).hypot(p[19] - q[19])
+            };
+            let block = horizons
                 .iter()
-                .map(|&k| keypoint_error(&out[(k - 1) * OBS_DIM..k * OBS_DIM], &truth[k - 1]))
-                .collect()
+                .map(|&k| keypoint_error(at(k), &truth[k - 1]));
+            block.chain(horizons.iter().map(|&k| agent(k))).collect()
         })
         .collect();
     let n = errs.len();
     let (mut mean_px, mut median_px) = (Vec::new(), Vec::new());
+    let agent_mean_px = (0..horizons.len())
+        .map(|j| errs.iter().map(|e| e[horizons.len() + j]).sum::<f64>() / n.max(1) as f64)
+        .collect();
     for j in 0..horizons.len() {
         let mut col: Vec<f64> = errs.iter().map(|e| e[j]).collect();
         mean_px.push(col.iter().sum::<f64>() / n.max(1) as f64);
@@ -142,6 +153,7 @@ pub fn open_loop_errors(
         horizons: horizons.to_vec(),
         mean_px,
         median_px,
+        agent_mean_px,
         windows: n,
     }
 }
@@ -155,15 +167,21 @@ pub fn markdown(rows: &[ErrorRow]) -> String {
     for k in &first.horizons {
         s += &format!(" {k}-step mean px | {k}-step median px |");
     }
+    for k in &first.horizons {
+        s += &format!(" agent {k}-step mean px |");
+    }
     s += " windows |\n|---|";
     for _ in &first.horizons {
-        s += "---:|---:|";
+        s += "---:|---:|---:|";
     }
     s += "---:|\n";
     for r in rows {
         s += &format!("| {} |", r.model);
         for (m, d) in r.mean_px.iter().zip(&r.median_px) {
             s += &format!(" {m:.2} | {d:.2} |");
+        }
+        for a in &r.agent_mean_px {
+            s += &format!(" {a:.2} |");
         }
         s += &format!(" {} |\n", r.windows);
     }
