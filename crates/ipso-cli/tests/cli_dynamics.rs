@@ -38,13 +38,15 @@ fn root() -> PathBuf {
 /// The shipped full config with a tiny budget, writing to `out`.
 fn tiny_config(dir: &Path, out: &Path) -> PathBuf {
     let text = std::fs::read_to_string(root().join("configs/pusht_dynamics.toml")).unwrap();
-    let text = text
-        .replace(
-            "out = \"models/pusht_dynamics/full\"",
-            &format!("out = {:?}", out.display().to_string()),
-        )
-        .replace("epochs = 24", "epochs = 1")
-        .replace("episodes = 1500", "episodes = 20");
+    let text: String = text
+        .lines()
+        .map(|l| match l.split(" = ").next() {
+            Some("out") => format!("out = {:?}\n", out.display().to_string()),
+            Some("epochs") => "epochs = 1\n".to_string(),
+            Some("episodes") => "episodes = 20\n".to_string(),
+            _ => format!("{l}\n"),
+        })
+        .collect();
     assert!(text.contains("epochs = 1\n") && text.contains("episodes = 20\n"));
     let p = dir.join("tiny.toml");
     std::fs::write(&p, text).unwrap();
