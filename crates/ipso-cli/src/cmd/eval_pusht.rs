@@ -24,7 +24,7 @@ use ipso_policy::DiffusionPolicy;
 use ipso_policy::schedule::Sampler;
 use ipso_steer::controller::{Controller, PolicyController};
 use ipso_steer::guided::{GuidedController, TargetGuidance};
-use ipso_steer::ipso::{IpsoController, Objective};
+use ipso_steer::ipso::{IpsoController, Objective, SamplePick};
 use ipso_steer::phr::PhrController;
 use ipso_steer::pusht::PushTObstacleCost;
 use rayon::prelude::*;
@@ -168,7 +168,9 @@ fn pusht_controller(
         agent_radius: params.agent_radius,
         margin: s.margin,
         goal: Some(world_keypoints(&params.goal())),
-        finish: Some((params.goal(), params.success_threshold)),
+        // Only the finish pick reads it: no coverage test on every CEM sample otherwise.
+        finish: (s.ipso.sample_pick == SamplePick::Finish)
+            .then(|| (params.goal(), params.success_threshold)),
         swept: s.swept_agent,
     };
     let ipso = |objective| -> Result<Box<dyn Controller>> {

@@ -39,6 +39,15 @@ pub fn planning_state(prev: &[f64], cur: &[f64], agent_vel: P2) -> Vec<f64> {
     s
 }
 
+/// The agent's current position and velocity in a planning state ([`planning_state`]'s layout).
+pub fn agent_of(state: &[f64]) -> (P2, P2) {
+    let w = OBS_DIM;
+    (
+        [state[2 * w - 2], state[2 * w - 1]],
+        [state[2 * w], state[2 * w + 1]],
+    )
+}
+
 /// The PD agent's per-axis linear step map over one env step: `(p', v') = M (p, v, target)`,
 /// rows `[p' coefficients; v' coefficients]`, found by running the substep law on unit inputs.
 fn pd_step_matrix(params: &PushTParams) -> [[f64; 3]; 2] {
@@ -56,15 +65,25 @@ fn pd_step_matrix(params: &PushTParams) -> [[f64; 3]; 2] {
     ]
 }
 
-/// One env step of the PD agent on both axes: its position and velocity after driving towards
-/// `target` from `pos` at `vel` (the agent is kinematic: nothing else moves it).
-pub fn pd_step(params: &PushTParams, pos: P2, vel: P2, target: P2) -> (P2, P2) {
-    let m = pd_step_matrix(params);
-    let next = |row: [f64; 3], d: usize| row[0] * pos[d] + row[1] * vel[d] + row[2] * target[d];
-    (
-        std::array::from_fn(|d| next(m[0], d)),
-        std::array::from_fn(|d| next(m[1], d)),
-    )
+/// The PD agent's env step on both axes ([`PdLaw::step`]), its step map computed once.
+#[derive(Debug, Clone, Copy)]
+pub struct PdLaw([[f64; 3]; 2]);
+
+impl PdLaw {
+    /// The law of the agent under `params`.
+    pub fn new(params: &PushTParams) -> Self {
+        Self(pd_step_matrix(params))
+    }
+
+    /// Position and velocity after one env step driving towards `target` from `pos` at `vel`
+    /// (the agent is kinematic: nothing else moves it).
+    pub fn step(&self, pos: P2, vel: P2, target: P2) -> (P2, P2) {
+        let next = |row: [f64; 3], d: usize| row[0] * pos[d] + row[1] * vel[d] + row[2] * target[d];
+        (
+            std::array::from_fn(|d| next(self.0[0], d)),
+            std::array::from_fn(|d| next(self.0[1], d)),
+        )
+    }
 }
 
 /// The agent velocity at step t recovered from its positions at t−1 and t and the action
@@ -105,9 +124,10 @@ mod tests {
         let mut env = PushT::new(PushTParams::default());
         env.try_reset(4).unwrap();
         let (mut p, mut v) = env.agent();
+        let law = PdLaw::new(env.params());
         for a in [[100.0, 200.0], [300.0, 120.0], [310.0, 400.0]] {
             env.try_step(a).unwrap();
-            (p, v) = pd_step(env.params(), p, v, a);
+            (p, v) = law.step(p, v, a);
             let (q, w) = env.agent();
             for d in 0..2 {
                 assert!((p[d] - q[d]).abs() < 1e-9 && (v[d] - w[d]).abs() < 1e-9);
@@ -125,5 +145,6 @@ mod tests {
         assert_eq!(s[19], 19.0);
         assert_eq!(s[20], 100.0);
         assert_eq!(&s[40..], &[7.0, 8.0]);
+        assert_eq!(agent_of(&s), ([118.0, 119.0], [7.0, 8.0]));
     }
 }

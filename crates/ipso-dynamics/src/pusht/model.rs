@@ -3,7 +3,7 @@
 
 use super::features::{FeatureKind, Standardizer, decode_target, encode_input};
 use super::mlp::Mlp;
-use super::{OBS_DIM, PLAN_STATE_DIM, pd_step};
+use super::{OBS_DIM, PLAN_STATE_DIM, PdLaw, agent_of};
 use crate::DynamicsModel;
 use ipso_envs::pusht::PushTParams;
 use ipso_envs::pusht::keypoints::{pose_from_keypoints, world_keypoints};
@@ -33,7 +33,7 @@ pub struct ModelConfig {
     /// fit) before feeding it back; an inference-time option.
     #[serde(default)]
     pub project_rigid: bool,
-    /// Replace each predicted agent position by the PD law's ([`super::pd_step`], from the
+    /// Replace each predicted agent position by the PD law's ([`PdLaw`], from the
     /// planning state's position and velocity): the agent is kinematic, so its path follows
     /// from the targets alone, and the block's next inputs then see the exact agent; an
     /// inference-time option.
@@ -143,13 +143,13 @@ impl DynamicsModel for LearnedDynamics {
             .collect();
         out.resize(n * horizon * OBS_DIM, 0.0);
         let mut a = vec![0f64; n * 2];
-        let params = PushTParams::default();
-        let w = OBS_DIM;
-        let start = (
-            [state[2 * w - 2], state[2 * w - 1]],
-            [state[2 * w], state[2 * w + 1]],
-        );
-        let mut agents = vec![start; n];
+        // With `exact_agent`: the PD law and each sequence's agent (position, velocity).
+        let law = PdLaw::new(&PushTParams::default());
+        let mut agents = if self.config.exact_agent {
+            vec![agent_of(state); n]
+        } else {
+            Vec::new()
+        };
         for k in 0..horizon {
             for i in 0..n {
                 let s = (i * horizon + k) * 2;
@@ -157,11 +157,9 @@ impl DynamicsModel for LearnedDynamics {
                 a[2 * i + 1] = actions[s + 1] as f64;
             }
             let mut next = self.step(&prev, &cur, &a);
-            if self.config.exact_agent {
-                for (i, (pos, vel)) in agents.iter_mut().enumerate() {
-                    (*pos, *vel) = pd_step(&params, *pos, *vel, [a[2 * i], a[2 * i + 1]]);
-                    next[(i + 1) * w - 2..(i + 1) * w].copy_from_slice(pos);
-                }
+            for (i, (pos, vel)) in agents.iter_mut().enumerate() {
+                (*pos, *vel) = law.step(*pos, *vel, [a[2 * i], a[2 * i + 1]]);
+                next[(i + 1) * OBS_DIM - 2..(i + 1) * OBS_DIM].copy_from_slice(pos);
             }
             for i in 0..n {
                 let dst = (i * horizon + k) * OBS_DIM;

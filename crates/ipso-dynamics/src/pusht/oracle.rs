@@ -1,7 +1,7 @@
 //! The oracle planning model: the Rust PushT simulator itself, restarted from the planning
 //! state (agent position and velocity; block pose fitted to the keypoints).
 
-use super::{OBS_DIM, PLAN_STATE_DIM};
+use super::{OBS_DIM, PLAN_STATE_DIM, agent_of};
 use crate::DynamicsModel;
 use ipso_envs::pusht::keypoints::pose_from_obs;
 use ipso_envs::pusht::{PushT, PushTParams};
@@ -17,8 +17,8 @@ pub struct OracleDynamics {
 impl OracleDynamics {
     /// Roll one sequence of targets out from a planning state, one obs per step.
     fn rollout(&self, state: &[f64], seq: &[f32]) -> Vec<f64> {
-        let (block, agent) = pose_from_obs(&state[OBS_DIM..2 * OBS_DIM]);
-        let vel = [state[2 * OBS_DIM], state[2 * OBS_DIM + 1]];
+        let (block, _) = pose_from_obs(&state[OBS_DIM..2 * OBS_DIM]);
+        let (agent, vel) = agent_of(state);
         let mut env = PushT::new(self.params.clone());
         let mut out = Vec::with_capacity(seq.len() / 2 * OBS_DIM);
         let mut last = state[OBS_DIM..2 * OBS_DIM].to_vec();

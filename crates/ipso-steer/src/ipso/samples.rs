@@ -1,8 +1,7 @@
 //! What IPSO does with the policy's own samples: checking them against the obstacle, picking
 //! the one a replan executes (the first, the best-aligned, the medoid of the draws
 //! ([`medoid_costs`]), the free one ending nearest the goal or predicted to finish soonest),
-//! and perturbed copies that join
-//! the planner's proposals ([`random_walk_variant`]).
+//! and perturbed copies that join the planner's proposals ([`random_walk_variant`]).
 
 use super::{IpsoController, SamplePick};
 use crate::alignment::alignment_cost;

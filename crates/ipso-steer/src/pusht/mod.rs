@@ -8,14 +8,15 @@
 //! gives CEM a slope to follow. Given the goal's keypoints, it also reports the goal distance
 //! (the last predicted step's mean block-keypoint distance to them), which IPSO's `w_goal` and
 //! goal pick use; given the goal pose, the predicted finish (the first predicted step past the
-//! success coverage), which the finish pick uses. Predictions start from the planning state with the first executed step
-//! (index `from` of each sequence), as in [`crate::maze`]. The redirected observations live in
-//! `redirect.rs`.
+//! success coverage), which the finish pick uses. Predictions start from the planning state
+//! with the first executed step (index `from` of each sequence), as in [`crate::maze`]. The
+//! redirected observations live in `redirect.rs`.
 
 mod redirect;
 
 use crate::maze::EnvCost;
 use ipso_dynamics::DynamicsModel;
+use ipso_dynamics::pusht::agent_of;
 use ipso_envs::pusht::coverage::coverage;
 use ipso_envs::pusht::keypoints::{KEYPOINT_OBS_DIM, pose_from_obs};
 use ipso_envs::pusht::obstacle::t_signed_distance;
@@ -65,12 +66,6 @@ fn clearances(
         agent_clearance - agent_radius,
         t_signed_distance(o.center, pose) - o.radius,
     )
-}
-
-/// The agent's position in a planning state (the last two values of its current observation).
-fn current_agent(plan_state: &[f64]) -> [f64; 2] {
-    let w = KEYPOINT_OBS_DIM;
-    [plan_state[2 * w - 2], plan_state[2 * w - 1]]
 }
 
 /// Mean distance of the 9 block keypoints of a keypoint observation to `goal`'s, px.
@@ -155,8 +150,7 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
         }
         let mut pred = Vec::new();
         self.dynamics.predict(state, &tail, h, &mut pred);
-        let start =
-            (self.swept && state.len() >= 2 * KEYPOINT_OBS_DIM).then(|| current_agent(state));
+        let start = (self.swept && state.len() >= 2 * KEYPOINT_OBS_DIM).then(|| agent_of(state).0);
         self.cost_of_paths(start, &pred, h)
     }
 }
@@ -180,7 +174,7 @@ impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost
         horizon: usize,
         rng: &mut rand_chacha::ChaCha8Rng,
     ) -> Vec<Vec<f32>> {
-        crate::cost::radial_targets(current_agent(plan_state), spec, horizon, rng)
+        crate::cost::radial_targets(agent_of(plan_state).0, spec, horizon, rng)
     }
 
     fn redirects(&self) -> bool {
@@ -321,17 +315,14 @@ mod tests {
             let o = keypoint_obs(&Pose::new(256.0 - dx, 256.0, goal.angle), [450.0, 60.0]);
             planning_state(&o, &o, [0.0, 0.0])
         };
-        let mut c = cost(NoMotion, [60.0, 450.0]);
-        let still = [450.0f32, 60.0, 450.0, 60.0, 450.0, 60.0];
-        assert_eq!(
-            c.evaluate(&at(0.0), &still, 3, 0)[0].finish,
-            None,
-            "not asked"
-        );
-        c.finish = Some((goal, 0.95));
+        // Three steps of the agent standing still, far from the block.
+        const STILL: [f32; 6] = [450.0, 60.0, 450.0, 60.0, 450.0, 60.0];
         fn finish<D: DynamicsModel>(c: &PushTObstacleCost<D>, st: &[f64]) -> Option<usize> {
-            c.evaluate(st, &[450.0, 60.0, 450.0, 60.0, 450.0, 60.0], 3, 0)[0].finish
+            c.evaluate(st, &STILL, 3, 0)[0].finish
         }
+        let mut c = cost(NoMotion, [60.0, 450.0]);
+        assert_eq!(finish(&c, &at(0.0)), None, "not asked");
+        c.finish = Some((goal, 0.95));
         assert_eq!(finish(&c, &at(0.0)), Some(0));
         assert_eq!(finish(&c, &at(2.0)), Some(0));
         assert_eq!(finish(&c, &at(3.0)), None);
@@ -343,7 +334,7 @@ mod tests {
         assert_eq!(finish(&c, &at(2.0)), Some(0));
         assert_eq!(finish(&c, &at(6.0)), None, "3 px off after the last step");
         // Two sequences at once: each has its own finish.
-        let two: Vec<f32> = still.iter().chain(&still).copied().collect();
+        let two: Vec<f32> = STILL.iter().chain(&STILL).copied().collect();
         let r = c.evaluate(&at(4.0), &two, 3, 0);
         assert_eq!((r[0].finish, r[1].finish), (Some(1), Some(1)));
     }
