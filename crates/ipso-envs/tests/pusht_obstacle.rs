@@ -5,7 +5,9 @@ use ipso_envs::Violation;
 use ipso_envs::pusht::coverage::{convex_intersection_area, coverage};
 use ipso_envs::pusht::obstacle::t_signed_distance;
 use ipso_envs::pusht::render::{OBSTACLE, render_image};
-use ipso_envs::pusht::{Obstacle, ObstacleError, ObstacleSampler, Pose, PushT, PushTParams};
+use ipso_envs::pusht::{
+    Contact, Obstacle, ObstacleError, ObstacleSampler, Pose, PushT, PushTParams,
+};
 
 #[test]
 fn convex_intersection_by_hand() {
@@ -117,11 +119,16 @@ fn agent_driving_into_an_obstacle_is_a_violation() {
         hit.is_some(),
         "the agent crossed the obstacle without a violation"
     );
+    // The block is far away at (400, 400): the agent alone touched.
+    assert_eq!(env.last_contact(), Some(Contact::Agent));
+    assert_eq!(env.obstacle_contact(), Some(Contact::Agent));
     // Going the other way never touches it.
     env.reset_to_state([100.0, 100.0, 400.0, 400.0, 0.0])
         .unwrap();
+    assert_eq!(env.last_contact(), None, "a reset forgets the contact");
     for _ in 0..20 {
         assert_eq!(env.try_step([50.0, 300.0]).unwrap().violation, None);
+        assert_eq!(env.last_contact(), None);
     }
 }
 
@@ -147,6 +154,36 @@ fn block_pushed_into_an_obstacle_is_a_violation() {
     // The agent itself is still far from the obstacle: it was the block that touched.
     let (a, _) = env.agent();
     assert!(340.0 - a[0] > 10.0 + 15.0, "{a:?}");
+    assert_eq!(env.last_contact(), Some(Contact::Block));
+}
+
+#[test]
+fn the_contact_names_the_bodies_touching() {
+    // T at (100, 100), upright: its crossbar spans x 40..160, y 100..130; agent radius 15.
+    let pose = Pose::new(100.0, 100.0, 0.0);
+    let o = Obstacle {
+        center: [100.0, 90.0],
+        radius: 10.0,
+    };
+    // 10 px above the crossbar: the rim is exactly at the edge, not overlapping.
+    assert_eq!(o.contact([300.0, 300.0], 15.0, &pose), None);
+    let grown = Obstacle { radius: 10.5, ..o };
+    assert_eq!(
+        grown.contact([300.0, 300.0], 15.0, &pose),
+        Some(Contact::Block)
+    );
+    // Agent 24 px from the centre (< 10 + 15), block still 10 px away.
+    assert_eq!(o.contact([124.0, 90.0], 15.0, &pose), Some(Contact::Agent));
+    assert_eq!(
+        grown.contact([124.0, 90.0], 15.0, &pose),
+        Some(Contact::Both)
+    );
+    assert!(o.touches([124.0, 90.0], 15.0, &pose));
+    assert!(!o.touches([126.0, 90.0], 15.0, &pose));
+    assert_eq!(
+        [Contact::Agent, Contact::Block, Contact::Both].map(Contact::name),
+        ["agent", "block", "both"]
+    );
 }
 
 #[test]

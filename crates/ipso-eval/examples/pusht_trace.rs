@@ -64,6 +64,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         goal: Some(world_keypoints(&params.goal())),
         finish: Some((params.goal(), params.success_threshold)),
         swept: false,
+        block_safety: 0.0,
+        checkers: Vec::new(),
     };
     let mut ctrl = Logged {
         inner: IpsoController::new(policy.clone(), cost, cfg, Objective::Ipso)?,

@@ -45,6 +45,11 @@ pub struct EvalPushTArgs {
     /// models in models/pusht_dynamics/), `oracle` (the simulator), or a model directory.
     #[arg(long, default_value = "full")]
     pub model: String,
+    /// More planning models (same names as --model, comma-separated) whose predictions G
+    /// also checks, as an ensemble: a sequence counts as hitting the obstacle when any model
+    /// predicts it (violations and margin: the largest); the goal terms stay --model's.
+    #[arg(long, value_delimiter = ',')]
+    pub check_models: Vec<String>,
     /// Number of trials.
     #[arg(long, default_value_t = 60)]
     pub trials: usize,
@@ -151,7 +156,7 @@ impl DynamicsModel for PlanningModel {
 fn pusht_controller(
     method: &str,
     policy: &Arc<DiffusionPolicy>,
-    model: &PlanningModel,
+    (model, checkers): (&PlanningModel, &[PlanningModel]),
     obstacles: &[Obstacle],
     s: &MethodSettings,
 ) -> Result<Box<dyn Controller>> {
@@ -172,6 +177,8 @@ fn pusht_controller(
         finish: (s.ipso.sample_pick == SamplePick::Finish)
             .then(|| (params.goal(), params.success_threshold)),
         swept: s.swept_agent,
+        block_safety: s.block_safety,
+        checkers: checkers.to_vec(),
     };
     let ipso = |objective| -> Result<Box<dyn Controller>> {
         let c = IpsoController::new(policy.clone(), cost.clone(), s.ipso.clone(), objective);
@@ -248,7 +255,15 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     }
     let settings = a.settings.resolve(Task::PushT)?;
     let (model, model_file) = PlanningModel::load(&a.model)?;
-    pusht_controller(&a.method, &policy, &model, &[], &settings)?;
+    let mut checkers = Vec::new();
+    let mut checker_files = Vec::new();
+    for name in &a.check_models {
+        let (m, file) = PlanningModel::load(name)?;
+        checkers.push(m);
+        checker_files.push(file.as_deref().map(file_fingerprint).transpose()?);
+    }
+    let models = (&model, checkers.as_slice());
+    pusht_controller(&a.method, &policy, models, &[], &settings)?;
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "runs/eval/pusht-{}-{}-{}-{}-s{}",
@@ -270,6 +285,11 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "policy_ddim_steps": policy.meta.schedule.ddim_steps,
         "settings": settings,
     });
+    // Written only when used, so runs made before the option still resume.
+    if !a.check_models.is_empty() {
+        identity["check_models"] = json!(a.check_models);
+        identity["check_models_weights_fnv1a"] = json!(checker_files);
+    }
     // Written only when not the default, so runs made before the option still resume.
     let policy_sampler = policy.meta.schedule.sampler;
     if !policy_sampler.is_ddim() {
@@ -306,7 +326,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
                     let mut env = PushT::new(PushTParams::default());
                     let obstacles: Vec<Obstacle> = trial.obstacle.into_iter().collect();
                     let mut ctrl =
-                        pusht_controller(&a.method, &policy, &model, &obstacles, &settings)?;
+                        pusht_controller(&a.method, &policy, models, &obstacles, &settings)?;
                     let r = run_pusht_trial(&mut env, trial, ctrl.as_mut(), &opts(trial.index))?;
                     Ok((r, env.goal()))
                 })

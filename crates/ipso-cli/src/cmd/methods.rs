@@ -31,6 +31,13 @@ pub struct MethodSettings {
     /// Not written when off.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub swept_agent: bool,
+    /// PushT: extra clearance G (and its margin term) demands of the predicted T only, px, on
+    /// top of `safety`, capped at the block's current clearance (a block already nearer may
+    /// stay, not come closer) — the agent's predicted path is exact with the shipped keypoint
+    /// models (`exact_agent`), the block's is not. 0 (default): off; not written when 0. The
+    /// maze refuses it (its agent is the only body).
+    #[serde(skip_serializing_if = "ipso_steer::is_zero_f64")]
+    pub block_safety: f64,
     /// Policy samples PHR ranks.
     pub phr_samples: usize,
     /// IPSO and the planner baseline.
@@ -61,6 +68,7 @@ impl MethodSettings {
             margin: 0.3,
             safety: 0.0,
             swept_agent: false,
+            block_safety: 0.0,
             phr_samples: 10,
             ipso: IpsoConfig::default(),
             guided: GuidedConfig::default(),
@@ -73,6 +81,7 @@ impl MethodSettings {
             margin: 10.0,
             safety: 0.0,
             swept_agent: false,
+            block_safety: 0.0,
             phr_samples: 10,
             ipso: IpsoConfig::pusht(),
             guided: GuidedConfig {
@@ -215,6 +224,9 @@ impl MethodArgs {
         if task == Task::Maze && m.swept_agent {
             bail!("swept_agent: PushT only (the maze's G checks the agent's path already)");
         }
+        if task == Task::Maze && m.block_safety != 0.0 {
+            bail!("block_safety: PushT only (the maze has no block; use `safety`)");
+        }
         if task == Task::PushT
             && m.ipso.redirected_samples > 0
             && m.ipso.redirect_distances == IpsoConfig::default().redirect_distances
@@ -247,6 +259,9 @@ impl MethodSettings {
         }
         if !(self.safety.is_finite() && self.safety >= 0.0) {
             bail!("safety: must be finite and >= 0");
+        }
+        if !(self.block_safety.is_finite() && self.block_safety >= 0.0) {
+            bail!("block_safety: must be finite and >= 0");
         }
         if self.phr_samples == 0 {
             bail!("phr_samples: must be >= 1");
@@ -319,6 +334,27 @@ mod tests {
         assert!(swept.resolve(Task::PushT).unwrap().swept_agent);
         let err = swept.resolve(Task::Maze).unwrap_err().to_string();
         assert!(err.contains("swept_agent"), "{err}");
+        // So is the block safety; a negative one is refused.
+        for (text, task, want) in [
+            ("block_safety = 4.0\n", Task::PushT, None),
+            ("block_safety = 4.0\n", Task::Maze, Some("PushT only")),
+            ("block_safety = -1.0\n", Task::PushT, Some(">= 0")),
+        ] {
+            let f = dir.join("block.toml");
+            std::fs::write(&f, text).unwrap();
+            let got = MethodArgs {
+                methods: Some(f),
+                ..Default::default()
+            }
+            .resolve(task);
+            match want {
+                None => assert_eq!(got.unwrap().block_safety, 4.0),
+                Some(w) => {
+                    let err = got.unwrap_err().to_string();
+                    assert!(err.contains("block_safety") && err.contains(w), "{err}");
+                }
+            }
+        }
         // Another task keeps its own defaults under the same file.
         let p = MethodArgs {
             methods: args.methods.clone(),

@@ -185,6 +185,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             policy: a.policy.clone(),
             method: method.to_string(),
             model: model.to_string(),
+            check_models: Vec::new(),
             trials: a.trials,
             seed: a.seed,
             env_seeds: "random".to_string(),

@@ -3,7 +3,7 @@
 
 use super::coverage::{coverage, reward};
 use super::keypoints::{KEYPOINT_OBS_DIM, keypoint_obs};
-use super::obstacle::Obstacle;
+use super::obstacle::{Contact, Obstacle};
 use super::params::PushTParams;
 use super::render::{Scene, render_frame, render_image_chw};
 use super::reset::ResetDraws;
@@ -62,6 +62,8 @@ pub struct PushT {
     with_image: bool,
     /// The last action applied (drawn as a cross in visualisation frames).
     last_action: Option<P2>,
+    /// The bodies touching an obstacle at the last step's first contact (None: no contact).
+    last_contact: Option<Contact>,
 }
 
 impl PushT {
@@ -79,6 +81,7 @@ impl PushT {
             obstacles: Vec::new(),
             with_image: false,
             last_action: None,
+            last_contact: None,
         };
         env.reset_draws(&ResetDraws::from_seed(0));
         env
@@ -154,6 +157,7 @@ impl PushT {
         self.agent_vel = agent_vel;
         self.steps = 0;
         self.last_action = None;
+        self.last_contact = None;
         Ok(())
     }
 
@@ -164,6 +168,7 @@ impl PushT {
         self.agent_vel = [0.0, 0.0];
         self.steps = 0;
         self.last_action = None;
+        self.last_contact = None;
         self.world.substep(self.agent_pos, self.agent_vel);
         self.observe()
     }
@@ -180,6 +185,7 @@ impl PushT {
         let p = &self.params;
         let (kp, kv, dt) = (p.k_p, p.k_v, p.dt);
         let mut violation = None;
+        self.last_contact = None;
         for _ in 0..p.substeps {
             for ((p, v), a) in self
                 .agent_pos
@@ -192,8 +198,11 @@ impl PushT {
                 *p += *v * dt;
             }
             self.world.substep(self.agent_pos, self.agent_vel);
-            if violation.is_none() && self.touches_obstacle() {
-                violation = Some(Violation::Obstacle);
+            if violation.is_none() {
+                self.last_contact = self.obstacle_contact();
+                if self.last_contact.is_some() {
+                    violation = Some(Violation::Obstacle);
+                }
             }
         }
         self.steps += 1;
@@ -209,10 +218,26 @@ impl PushT {
 
     /// True when the agent or the block touches any obstacle now.
     pub fn touches_obstacle(&self) -> bool {
+        self.obstacle_contact().is_some()
+    }
+
+    /// Which bodies touched an obstacle when the last step first touched one (None: it did
+    /// not): the contact that made its violation.
+    pub fn last_contact(&self) -> Option<Contact> {
+        self.last_contact
+    }
+
+    /// Which bodies touch an obstacle now (any of them; None: neither).
+    pub fn obstacle_contact(&self) -> Option<Contact> {
         let block = self.world.block_pose();
-        self.obstacles
-            .iter()
-            .any(|o| o.touches(self.agent_pos, self.params.agent_radius, &block))
+        let (mut agent, mut blk) = (false, false);
+        for o in &self.obstacles {
+            if let Some(c) = o.contact(self.agent_pos, self.params.agent_radius, &block) {
+                agent |= c.agent();
+                blk |= c.block();
+            }
+        }
+        Contact::of(agent, blk)
     }
 
     /// The observation of the current state.

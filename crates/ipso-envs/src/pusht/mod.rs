@@ -17,7 +17,7 @@ pub mod shape;
 pub mod world;
 
 pub use env::{PushT, PushTError, PushTObs};
-pub use obstacle::{Obstacle, ObstacleError, ObstacleSampler};
+pub use obstacle::{Contact, Obstacle, ObstacleError, ObstacleSampler};
 pub use params::{ContactParams, PushTParams};
 pub use reset::ResetDraws;
 pub use shape::Pose;

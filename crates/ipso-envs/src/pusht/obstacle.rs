@@ -72,8 +72,57 @@ impl Obstacle {
 
     /// True when the agent disc (centre, radius) or the block overlaps the obstacle.
     pub fn touches(&self, agent: P2, agent_radius: f64, block: &Pose) -> bool {
-        self.signed_distance(agent) < agent_radius
-            || t_signed_distance(self.center, block) < self.radius
+        self.contact(agent, agent_radius, block).is_some()
+    }
+
+    /// Which of the agent disc (centre, radius) and the block overlap the obstacle.
+    pub fn contact(&self, agent: P2, agent_radius: f64, block: &Pose) -> Option<Contact> {
+        Contact::of(
+            self.signed_distance(agent) < agent_radius,
+            t_signed_distance(self.center, block) < self.radius,
+        )
+    }
+}
+
+/// The bodies touching an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Contact {
+    /// The agent disc only.
+    Agent,
+    /// The T block only.
+    Block,
+    /// Both.
+    Both,
+}
+
+impl Contact {
+    /// From whether the agent and the block touch; None when neither does.
+    pub fn of(agent: bool, block: bool) -> Option<Self> {
+        match (agent, block) {
+            (true, true) => Some(Self::Both),
+            (true, false) => Some(Self::Agent),
+            (false, true) => Some(Self::Block),
+            (false, false) => None,
+        }
+    }
+
+    /// Whether the agent touches.
+    pub fn agent(self) -> bool {
+        self != Self::Block
+    }
+
+    /// Whether the block touches.
+    pub fn block(self) -> bool {
+        self != Self::Agent
+    }
+
+    /// `agent`, `block` or `both`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Agent => "agent",
+            Self::Block => "block",
+            Self::Both => "both",
+        }
     }
 }
 

@@ -43,6 +43,10 @@ pub struct PushTTrialRecord {
     pub success: bool,
     /// `obstacle` or `timeout` when not successful.
     pub reason: Option<String>,
+    /// After an obstacle contact: which bodies touched it (`agent`, `block` or `both`).
+    /// Absent otherwise, and in results written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<String>,
     /// Environment steps taken.
     pub steps: usize,
     /// Controller calls.
@@ -108,6 +112,7 @@ pub fn run_pusht_trial(
     let mut max_cov = obs0.coverage;
     let mut cov = obs0.coverage;
     let mut outcome: Option<Option<Violation>> = None;
+    let mut contact = None;
     while outcome.is_none() && !env.truncated() {
         let n = history.len();
         let flat: Vec<f32> = history[n - to..].iter().flat_map(|o| f32s(o)).collect();
@@ -135,6 +140,7 @@ pub fn run_pusht_trial(
                 trace.scenes.push(scene(env, Some(action)));
             }
             if step.violation.is_some() {
+                contact = env.last_contact();
                 outcome = Some(step.violation);
                 break;
             }
@@ -159,6 +165,7 @@ pub fn run_pusht_trial(
         obstacle: trial.obstacle,
         success,
         reason,
+        contact: contact.map(|c: ipso_envs::pusht::Contact| c.name().to_string()),
         steps: env.steps(),
         replans,
         planner_calls,
