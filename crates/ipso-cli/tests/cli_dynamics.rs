@@ -87,6 +87,19 @@ fn bad_configs_and_missing_inputs() {
     );
     assert_eq!(code, 1);
     assert!(err.contains("epochs must be positive"), "{err}");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    assert!(text.contains("[train]\n"));
+    std::fs::write(
+        &zero,
+        text.replace("[train]\n", "[train]\nrecorded_repeat = 0\n"),
+    )
+    .unwrap();
+    let (code, _, err) = ipso(
+        &["dynamics", "train", "--config", zero.to_str().unwrap()],
+        None,
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("recorded_repeat must be positive"), "{err}");
 
     // No dataset: unset variable, then a folder without the store.
     let (code, _, err) = ipso(

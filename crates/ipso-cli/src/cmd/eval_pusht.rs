@@ -17,7 +17,8 @@ use ipso_envs::pusht::keypoints::world_keypoints;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::maze::TrialTiming;
 use ipso_eval::pusht::{
-    EnvSeeds, PushTRunOptions, PushTTrialRecord, make_pusht_trials, run_pusht_trial, write_gif,
+    EnvSeeds, PushTRunOptions, PushTTrialRecord, make_pusht_trials, recorded_episode,
+    run_pusht_trial, write_gif,
 };
 use ipso_eval::results::append_jsonl;
 use ipso_policy::DiffusionPolicy;
@@ -73,6 +74,11 @@ pub struct EvalPushTArgs {
     /// How many trials get a GIF.
     #[arg(long, default_value_t = 3)]
     pub render_count: usize,
+    /// Also append every trial run (not those resumed) to this episodes file: its keypoint
+    /// observations and actions, one JSON line per trial, for dynamics training (`recorded`
+    /// in a dynamics config).
+    #[arg(long)]
+    pub episodes: Option<PathBuf>,
     /// Output directory (results.jsonl, timing.jsonl, summary.json, timing.json, methods.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -312,7 +318,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     let opts = |index: usize| PushTRunOptions {
         obs_steps: policy.meta.obs_steps,
         seed: a.seed,
-        keep_scenes: a.render.is_some() && index < a.render_count,
+        keep_scenes: a.episodes.is_some() || (a.render.is_some() && index < a.render_count),
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.jobs)
@@ -347,7 +353,11 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
                 record.max_coverage,
                 trace.wall_s
             );
+            if let Some(file) = &a.episodes {
+                append_jsonl(file, &recorded_episode(&record, &trace.scenes))?;
+            }
             if let Some(dir) = &a.render
+                && trial.index < a.render_count
                 && !trace.scenes.is_empty()
             {
                 let file = dir.join(format!("trial_{:03}.gif", trial.index));

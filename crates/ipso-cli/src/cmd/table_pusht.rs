@@ -193,6 +193,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             jobs: a.jobs,
             render: a.render.as_ref().map(|d| d.join(&name)),
             render_count: 3,
+            episodes: None,
             out: Some(dir.clone()),
             reference_unet: false,
             ddim_steps: None,

@@ -189,6 +189,60 @@ fn sim_episode(cfg: &SimDataConfig, params: &PushTParams, k: usize) -> Transitio
     tr
 }
 
+/// One recorded episode, a line of an episodes file (`ipso eval pusht --episodes FILE`): the
+/// keypoint observations from the reset on and the actions applied between them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordedEpisode {
+    /// Trial index in its run.
+    pub trial: usize,
+    /// Reset seed of the trial.
+    pub env_seed: u32,
+    /// Keypoint observations (T + 1, 20), the reset's first.
+    pub obs: Vec<[f32; OBS_DIM]>,
+    /// Actions (T, 2).
+    pub actions: Vec<[f32; 2]>,
+}
+
+/// The transitions of every episode in an episodes file (JSON lines of
+/// [`RecordedEpisode`]), in file order.
+pub fn recorded_transitions(path: &std::path::Path) -> Result<Transitions, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read the episodes file {}: {e}", path.display()))?;
+    let mut tr = Transitions::default();
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let ep: RecordedEpisode = serde_json::from_str(line)
+            .map_err(|e| format!("{}:{}: not a recorded episode: {e}", path.display(), i + 1))?;
+        if ep.obs.len() != ep.actions.len() + 1 {
+            return Err(format!(
+                "{}:{}: {} observations for {} actions (need one more)",
+                path.display(),
+                i + 1,
+                ep.obs.len(),
+                ep.actions.len()
+            ));
+        }
+        if ep
+            .obs
+            .iter()
+            .flatten()
+            .chain(ep.actions.iter().flatten())
+            .any(|v| !v.is_finite())
+        {
+            return Err(format!(
+                "{}:{}: a value is not finite",
+                path.display(),
+                i + 1
+            ));
+        }
+        tr.push_episode(&ep.obs, &ep.actions);
+    }
+    Ok(tr)
+}
+
 /// Round an observation to f32.
 fn to_f32(o: &[f64; OBS_DIM]) -> [f32; OBS_DIM] {
     o.map(|v| v as f32)

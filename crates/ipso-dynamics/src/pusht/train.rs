@@ -4,7 +4,10 @@
 
 use super::OBS_DIM;
 use super::adam::Adam;
-use super::data::{SimDataConfig, Transitions, demo_transitions, holdout_split, sim_transitions};
+use super::data::{
+    SimDataConfig, Transitions, demo_transitions, holdout_split, recorded_transitions,
+    sim_transitions,
+};
 use super::features::{FeatureKind, Standardizer, encode_input, encode_target};
 use super::mlp::Mlp;
 use super::model::{FORMAT, LearnedDynamics, ModelConfig};
@@ -59,6 +62,18 @@ pub struct DynamicsTrainConfig {
     pub holdout_seed: u64,
     /// Simulated pushes.
     pub sim: SimDataConfig,
+    /// Episodes files (`ipso eval pusht --episodes FILE`: a method's own trials) whose
+    /// transitions join the data, so the model also learns the states a planner visits. Not
+    /// written when empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub recorded: Vec<std::path::PathBuf>,
+    /// How many times the recorded transitions are repeated. Not written when 1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub recorded_repeat: usize,
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 fn one() -> usize {
@@ -77,6 +92,7 @@ impl DynamicsTrainConfig {
         let checks = [
             (self.epochs > 0, "epochs must be positive"),
             (self.batch_size > 0, "batch_size must be positive"),
+            (self.recorded_repeat > 0, "recorded_repeat must be positive"),
             (self.lr.is_finite() && self.lr > 0.0, "lr must be positive"),
             (
                 self.lr_final.is_finite() && self.lr_final >= 0.0,
@@ -221,16 +237,25 @@ pub fn train(
     }
     let demo_n = data.len();
     data.extend(&sim);
+    let mut recorded_n = 0;
+    for path in &cfg.recorded {
+        let rec = recorded_transitions(path)?;
+        for _ in 0..cfg.recorded_repeat {
+            data.extend(&rec);
+        }
+        recorded_n += rec.len() * cfg.recorded_repeat;
+    }
     if data.is_empty() {
         return Err("no training transitions (no demonstrations and no simulated episodes)".into());
     }
     let data_seconds = t0.elapsed().as_secs_f64();
     eprintln!(
-        "data: {} demo transitions ({} episodes x{}), {} simulated, {} held-out episodes {:?} ({} transitions), {:.1}s",
+        "data: {} demo transitions ({} episodes x{}), {} simulated, {} recorded, {} held-out episodes {:?} ({} transitions), {:.1}s",
         demo_n,
         train_eps.len(),
         cfg.demo_repeat,
         sim.len(),
+        recorded_n,
         held.len(),
         held,
         val.len(),

@@ -6,5 +6,7 @@ mod runner;
 mod trials;
 
 pub use gif::write_gif;
-pub use runner::{PushTRunOptions, PushTTrace, PushTTrialRecord, SceneState, run_pusht_trial};
+pub use runner::{
+    PushTRunOptions, PushTTrace, PushTTrialRecord, SceneState, recorded_episode, run_pusht_trial,
+};
 pub use trials::{EnvSeeds, PushTTrial, make_pusht_trials};

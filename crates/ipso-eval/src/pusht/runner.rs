@@ -9,8 +9,10 @@
 use super::trials::PushTTrial;
 use crate::maze::ReplanTime;
 use crate::seeds::trial_rng;
+use ipso_dynamics::pusht::data::RecordedEpisode;
 use ipso_dynamics::pusht::planning_state;
 use ipso_envs::Violation;
+use ipso_envs::pusht::keypoints::keypoint_obs;
 use ipso_envs::pusht::{Obstacle, Pose, PushT};
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller};
@@ -174,6 +176,26 @@ pub fn run_pusht_trial(
     };
     trace.wall_s = started.elapsed().as_secs_f64();
     Ok((record, trace))
+}
+
+/// A trial as a line of an episodes file (dynamics training data): the keypoint observation of
+/// every kept scene and the actions between them (empty without kept scenes).
+pub fn recorded_episode(record: &PushTTrialRecord, scenes: &[SceneState]) -> RecordedEpisode {
+    let obs = scenes
+        .iter()
+        .map(|s| keypoint_obs(&s.block, s.agent).map(|v| v as f32))
+        .collect();
+    let actions = scenes
+        .iter()
+        .skip(1)
+        .map(|s| s.action.map_or([0.0; 2], |a| [a[0] as f32, a[1] as f32]))
+        .collect();
+    RecordedEpisode {
+        trial: record.trial,
+        env_seed: record.env_seed,
+        obs,
+        actions,
+    }
 }
 
 impl crate::results::TrialLine for PushTTrialRecord {
