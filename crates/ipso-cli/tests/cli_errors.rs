@@ -208,4 +208,11 @@ fn pusht_settings_the_policy_or_task_cannot_serve() {
     let (code, err) = run(&["--sampler", "euler"]);
     assert_eq!(code, 1);
     assert!(err.contains("--sampler `euler`"), "{err}");
+    // An ensemble member that is not a model directory is named.
+    let (code, err) = run(&["--check-models", "/nonexistent/model"]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("cannot load the PushT dynamics model /nonexistent/model"),
+        "{err}"
+    );
 }

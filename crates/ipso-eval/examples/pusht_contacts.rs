@@ -11,17 +11,18 @@
 
 use ipso_dynamics::DynamicsModel;
 use ipso_dynamics::pusht::oracle::OracleDynamics;
-use ipso_envs::pusht::keypoints::{KEYPOINT_OBS_DIM, pose_from_obs, world_keypoints};
+use ipso_envs::pusht::keypoints::{KEYPOINT_OBS_DIM, pose_from_obs};
 use ipso_envs::pusht::obstacle::t_signed_distance;
-use ipso_envs::pusht::{Obstacle, ObstacleSampler, PushT, PushTParams};
-use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial};
+use ipso_envs::pusht::{Obstacle, PushT, PushTParams};
+use ipso_eval::pusht::{PushTRunOptions, run_pusht_trial};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller, Decision};
-use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
-use ipso_steer::pusht::PushTObstacleCost;
+use ipso_steer::ipso::{IpsoController, Objective};
 use std::path::Path;
 use std::sync::Arc;
+
+mod common;
 
 const USAGE: &str = "usage: pusht_contacts TRIAL SEED MODEL_DIR METHODS [POLICY_DIR]";
 
@@ -31,29 +32,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let index: usize = arg(1)?.parse()?;
     let seed: u64 = arg(2)?.parse()?;
     let model = ipso_dynamics::pusht::io::load(Path::new(arg(3)?))?;
-    let (cfg, swept) = settings(arg(4)?)?;
+    let (cfg, swept) = common::ipso_settings(arg(4)?)?;
     let dir = args.get(5).map_or("models/pusht", String::as_str);
     let policy = Arc::new(DiffusionPolicy::load(Path::new(dir))?);
     let params = PushTParams::default();
-    let trials = make_pusht_trials(
-        index + 1,
-        seed,
-        EnvSeeds::Random,
-        Some(&ObstacleSampler::default()),
-    )?;
-    let trial = trials[index];
-    let obstacle = trial.obstacle.ok_or("the trial has no obstacle")?;
-    let cost = PushTObstacleCost {
-        dynamics: model.clone(),
-        obstacles: vec![obstacle],
-        agent_radius: params.agent_radius,
-        margin: 10.0,
-        goal: Some(world_keypoints(&params.goal())),
-        finish: Some((params.goal(), params.success_threshold)),
-        swept,
-        block_safety: 0.0,
-        checkers: Vec::new(),
-    };
+    let (trial, obstacle) = common::obstacle_trial(index, seed)?;
+    let cost = common::pusht_cost(model.clone(), obstacle, swept);
     let mut ctrl = Probe {
         inner: IpsoController::new(policy.clone(), cost, cfg, Objective::Ipso)?,
         model,
@@ -97,29 +81,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         rec.success, rec.reason, rec.contact, rec.steps, rec.planner_calls
     );
     Ok(())
-}
-
-/// PushT's IPSO defaults with the methods file's `[ipso]` table over them, and its
-/// `swept_agent`.
-fn settings(path: &str) -> Result<(IpsoConfig, bool), Box<dyn std::error::Error>> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
-    let file: toml::Table = toml::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
-    let swept = file
-        .get("swept_agent")
-        .and_then(toml::Value::as_bool)
-        .unwrap_or(false);
-    let mut merged = serde_json::to_value(IpsoConfig::pusht())?;
-    if let Some(table) = file.get("ipso") {
-        let over = serde_json::to_value(table)?;
-        let (Some(m), Some(o)) = (merged.as_object_mut(), over.as_object()) else {
-            return Err(format!("{path}: [ipso] must be a table of IPSO settings").into());
-        };
-        m.extend(o.clone());
-    }
-    Ok((
-        serde_json::from_value(merged).map_err(|e| format!("{path}: {e}"))?,
-        swept,
-    ))
 }
 
 /// The block's smallest clearance to `o` over predicted keypoint observations (n, 20).

@@ -13,18 +13,18 @@
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::coverage::coverage;
-use ipso_envs::pusht::keypoints::world_keypoints;
 use ipso_envs::pusht::obstacle::t_signed_distance;
 use ipso_envs::pusht::shape::Pose;
-use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
+use ipso_envs::pusht::{PushT, PushTParams};
 use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, SceneState, make_pusht_trials, run_pusht_trial};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller, Decision};
 use ipso_steer::cost::TaskCost;
 use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
-use ipso_steer::pusht::PushTObstacleCost;
 use std::sync::Arc;
+
+mod common;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -38,7 +38,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return trace_policy(index, seed, dir);
     }
     let cfg = match args.get(4).filter(|a| a.ends_with(".toml")) {
-        Some(path) => settings_from_methods(path)?,
+        Some(path) => common::ipso_settings(path)?.0,
         None => {
             let mut cfg = IpsoConfig::pusht();
             cfg.policy_variants = args.get(4).map_or(Ok(0), |s| s.parse())?;
@@ -48,25 +48,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir))?);
     let params = PushTParams::default();
-    let trials = make_pusht_trials(
-        index + 1,
-        seed,
-        EnvSeeds::Random,
-        Some(&ObstacleSampler::default()),
-    )?;
-    let trial = trials[index];
-    let obstacle = trial.obstacle.ok_or("the trial has no obstacle")?;
-    let cost = PushTObstacleCost {
-        dynamics: OracleDynamics::default(),
-        obstacles: vec![obstacle],
-        agent_radius: params.agent_radius,
-        margin: 10.0,
-        goal: Some(world_keypoints(&params.goal())),
-        finish: Some((params.goal(), params.success_threshold)),
-        swept: false,
-        block_safety: 0.0,
-        checkers: Vec::new(),
-    };
+    let (trial, obstacle) = common::obstacle_trial(index, seed)?;
+    let cost = common::pusht_cost(OracleDynamics::default(), obstacle, false);
     let mut ctrl = Logged {
         inner: IpsoController::new(policy.clone(), cost, cfg, Objective::Ipso)?,
         committed: Vec::new(),
@@ -158,20 +141,6 @@ fn scene_columns(s: &SceneState, goal: &Pose) -> String {
         s.block.angle,
         coverage(&s.block, goal)
     )
-}
-
-/// PushT's IPSO defaults with the `[ipso]` table of a methods file laid over them.
-fn settings_from_methods(path: &str) -> Result<IpsoConfig, Box<dyn std::error::Error>> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
-    let file: toml::Table = toml::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
-    let table = file.get("ipso").ok_or(format!("{path}: no [ipso] table"))?;
-    let over = serde_json::to_value(table)?;
-    let mut merged = serde_json::to_value(IpsoConfig::pusht())?;
-    let (Some(m), Some(o)) = (merged.as_object_mut(), over.as_object()) else {
-        return Err(format!("{path}: [ipso] must be a table of IPSO settings").into());
-    };
-    m.extend(o.clone());
-    Ok(serde_json::from_value(merged).map_err(|e| format!("{path}: {e}"))?)
 }
 
 /// IPSO, recording after each call whether it is committed to a redirected target.
