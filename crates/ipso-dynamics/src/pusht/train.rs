@@ -246,7 +246,9 @@ pub fn train(
         recorded_n += rec.len() * cfg.recorded_repeat;
     }
     if data.is_empty() {
-        return Err("no training transitions (no demonstrations and no simulated episodes)".into());
+        return Err(
+            "no training transitions (no demonstrations, simulated or recorded episodes)".into(),
+        );
     }
     let data_seconds = t0.elapsed().as_secs_f64();
     eprintln!(

@@ -142,7 +142,7 @@ pub fn run_pusht_trial(
                 trace.scenes.push(scene(env, Some(action)));
             }
             if step.violation.is_some() {
-                contact = env.last_contact();
+                contact = env.last_contact().map(|c| c.name().to_string());
                 outcome = Some(step.violation);
                 break;
             }
@@ -167,7 +167,7 @@ pub fn run_pusht_trial(
         obstacle: trial.obstacle,
         success,
         reason,
-        contact: contact.map(|c: ipso_envs::pusht::Contact| c.name().to_string()),
+        contact,
         steps: env.steps(),
         replans,
         planner_calls,
@@ -179,7 +179,8 @@ pub fn run_pusht_trial(
 }
 
 /// A trial as a line of an episodes file (dynamics training data): the keypoint observation of
-/// every kept scene and the actions between them (empty without kept scenes).
+/// every kept scene and the action each scene after the first was reached by (empty without
+/// kept scenes).
 pub fn recorded_episode(record: &PushTTrialRecord, scenes: &[SceneState]) -> RecordedEpisode {
     let obs = scenes
         .iter()
@@ -188,7 +189,7 @@ pub fn recorded_episode(record: &PushTTrialRecord, scenes: &[SceneState]) -> Rec
     let actions = scenes
         .iter()
         .skip(1)
-        .map(|s| s.action.map_or([0.0; 2], |a| [a[0] as f32, a[1] as f32]))
+        .filter_map(|s| s.action.map(|a| [a[0] as f32, a[1] as f32]))
         .collect();
     RecordedEpisode {
         trial: record.trial,

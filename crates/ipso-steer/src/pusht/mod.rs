@@ -93,18 +93,21 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
     /// predicted steps (with the whole `block_safety`: no current block to cap it).
     pub fn cost_of_predictions(&self, predicted: &[f64], horizon: usize) -> Vec<EnvCost> {
         let extra = vec![self.block_safety; self.obstacles.len()];
-        self.cost_of_paths(None, &extra, predicted, horizon)
+        self.cost_of_paths(None, &extra, predicted, horizon, true)
     }
 
     /// As [`Self::cost_of_predictions`]; with `start` (the agent's position before the first
     /// predicted step) the agent disc is checked along each step's segment ([`Self::swept`]);
-    /// `block_extra[i]`: the extra clearance demanded of the T from obstacle i.
+    /// `block_extra[i]`: the extra clearance demanded of the T from obstacle i. Without
+    /// `progress` the goal distance and the finish are left out (an ensemble checker's
+    /// predictions only count for G).
     fn cost_of_paths(
         &self,
         start: Option<[f64; 2]>,
         block_extra: &[f64],
         predicted: &[f64],
         horizon: usize,
+        progress: bool,
     ) -> Vec<EnvCost> {
         let w = KEYPOINT_OBS_DIM;
         predicted
@@ -115,7 +118,8 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
                 for (step, obs) in traj.chunks_exact(w).enumerate() {
                     let mut touched = false;
                     let (pose, agent) = pose_from_obs(obs);
-                    if let Some((goal, need)) = &self.finish
+                    if progress
+                        && let Some((goal, need)) = &self.finish
                         && c.finish.is_none()
                         && coverage(&pose, goal) > *need
                     {
@@ -131,7 +135,9 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
                     }
                     prev = prev.map(|_| agent);
                 }
-                if let (Some(goal), Some(last)) = (&self.goal, traj.chunks_exact(w).last()) {
+                if let (true, Some(goal), Some(last)) =
+                    (progress, &self.goal, traj.chunks_exact(w).last())
+                {
                     c.goal = keypoint_distance(last, goal);
                 }
                 c
@@ -165,24 +171,26 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
         self.dynamics.predict(state, &tail, h, &mut pred);
         let full = state.len() >= 2 * KEYPOINT_OBS_DIM;
         let start = (self.swept && full).then(|| agent_of(state).0);
-        let now = full.then(|| pose_from_obs(&state[KEYPOINT_OBS_DIM..2 * KEYPOINT_OBS_DIM]).0);
+        // The block's current pose caps the block safety; fitted only when there is one.
+        let now = (full && self.block_safety > 0.0)
+            .then(|| pose_from_obs(&state[KEYPOINT_OBS_DIM..2 * KEYPOINT_OBS_DIM]).0);
         let extra: Vec<f64> = self
             .obstacles
             .iter()
             .map(|o| match &now {
-                Some(pose) if self.block_safety > 0.0 => {
+                Some(pose) => {
                     let clear = t_signed_distance(o.center, pose) - o.radius;
                     self.block_safety.min(clear.max(0.0))
                 }
-                _ => self.block_safety,
+                None => self.block_safety,
             })
             .collect();
-        let mut costs = self.cost_of_paths(start, &extra, &pred, h);
+        let mut costs = self.cost_of_paths(start, &extra, &pred, h, true);
         for m in &self.checkers {
             m.predict(state, &tail, h, &mut pred);
             for (c, o) in costs
                 .iter_mut()
-                .zip(self.cost_of_paths(start, &extra, &pred, h))
+                .zip(self.cost_of_paths(start, &extra, &pred, h, false))
             {
                 c.violations = c.violations.max(o.violations);
                 c.margin = c.margin.max(o.margin);
