@@ -1,7 +1,8 @@
 //! `ipso table pusht`: the PushT row of Table 1 — Policy, Planner, IPSO (keypoint model), PHR,
 //! Guided, Policy without obstacle — plus the model-error rows (IPSO and PHR with the weak
 //! keypoint model), the simulator-oracle row, and IPSO with the terms beyond the reference
-//! method (policy-sample variants, goal terms, finish pick; all three models), on the same
+//! method (policy-sample variants, goal terms, finish pick; all three models, and the model
+//! trained also on IPSO's own trials with the shipped one as a second checker), on the same
 //! seeded trials, as markdown and JSON with the reference paper's numbers beside ours. Each
 //! column resumes independently.
 
@@ -50,6 +51,8 @@ struct Column {
     method: &'static str,
     /// Planning model (`--model`).
     model: &'static str,
+    /// Extra models checking the constraint (`--check-models`).
+    check_models: &'static [&'static str],
     /// `--obstacles`.
     obstacles: &'static str,
     /// The reference paper's successes out of 60.
@@ -81,6 +84,7 @@ const fn with_obstacle(
         name,
         method,
         model,
+        check_models: &[],
         obstacles: "sampled",
         paper,
         extras,
@@ -88,7 +92,7 @@ const fn with_obstacle(
 }
 
 /// The table's columns, left to right.
-const COLUMNS: [Column; 12] = [
+const COLUMNS: [Column; 13] = [
     with_obstacle("Policy", "policy", "full", Some(13), Extras::None),
     with_obstacle("Planner", "planner", "full", Some(0), Extras::None),
     with_obstacle(
@@ -104,6 +108,7 @@ const COLUMNS: [Column; 12] = [
         name: "Policy, no obstacle",
         method: "policy",
         model: "full",
+        check_models: &[],
         obstacles: "none",
         paper: Some(44),
         extras: Extras::None,
@@ -138,7 +143,20 @@ const COLUMNS: [Column; 12] = [
         None,
         Extras::Finish,
     ),
+    Column {
+        check_models: &["full"],
+        ..with_obstacle(
+            "IPSO + finish (own-data model, full as checker)",
+            "ipso",
+            OWN_DATA_MODEL,
+            None,
+            Extras::Finish,
+        )
+    },
 ];
+
+/// The keypoint model trained also on IPSO's own trials (`configs/pusht_dynamics_own_data.toml`).
+const OWN_DATA_MODEL: &str = "models/pusht_dynamics/own_data";
 
 /// The settings of a column: the table's, and for a finish column also 8 random-walk copies
 /// of each policy sample at 10 px per step, `w_goal = 0.005`, `sample_pick = "finish"` and the
@@ -163,7 +181,18 @@ impl Column {
             Extras::None => "",
             Extras::Finish => "-finish",
         };
-        format!("{}{extra}-{}-{}", self.method, self.model, self.obstacles)
+        // A model directory is named by its last part, checkers after a `+`.
+        let short = |m: &str| m.rsplit('/').next().unwrap_or(m).to_string();
+        let models: Vec<String> = std::iter::once(self.model)
+            .chain(self.check_models.iter().copied())
+            .map(short)
+            .collect();
+        format!(
+            "{}{extra}-{}-{}",
+            self.method,
+            models.join("+"),
+            self.obstacles
+        )
     }
 }
 
@@ -185,7 +214,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             policy: a.policy.clone(),
             method: method.to_string(),
             model: model.to_string(),
-            check_models: Vec::new(),
+            check_models: c.check_models.iter().map(|m| m.to_string()).collect(),
             trials: a.trials,
             seed: a.seed,
             env_seeds: "random".to_string(),
@@ -207,6 +236,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             "column": column,
             "method": method,
             "model": model,
+            "check_models": c.check_models,
             "obstacles": obstacles,
             "successes": summary["successes"],
             "trials": summary["trials"],
@@ -285,5 +315,6 @@ mod tests {
         assert_eq!(dirs.len(), COLUMNS.len());
         assert_eq!(COLUMNS[2].dir(), "ipso-full-sampled");
         assert_eq!(COLUMNS[10].dir(), "ipso-finish-weak-sampled");
+        assert_eq!(COLUMNS[12].dir(), "ipso-finish-own_data+full-sampled");
     }
 }
