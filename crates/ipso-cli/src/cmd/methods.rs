@@ -168,6 +168,10 @@ pub struct MethodArgs {
     /// Override IPSO's `variant_std` (per-step spread of those copies, raw units).
     #[arg(long)]
     pub variant_std: Option<f64>,
+    /// Override IPSO's `policy_samples` (policy draws per replan: checked, picked from and
+    /// proposed to CEM).
+    #[arg(long)]
+    pub policy_samples: Option<usize>,
 }
 
 impl MethodArgs {
@@ -219,6 +223,9 @@ impl MethodArgs {
         }
         if let Some(v) = self.variant_std {
             m.ipso.variant_std = v;
+        }
+        if let Some(n) = self.policy_samples {
+            m.ipso.policy_samples = n;
         }
         m.validate()?;
         if task == Task::Maze && m.swept_agent {
@@ -294,6 +301,7 @@ mod tests {
             ipso_action_steps: Some(4),
             w_goal: Some(0.01),
             sample_pick: Some(parse_sample_pick("goal").unwrap()),
+            policy_samples: Some(16),
             ..Default::default()
         };
         let m = args.resolve(Task::Maze).unwrap();
@@ -316,6 +324,7 @@ mod tests {
         assert_eq!((m.ipso.redirected_samples, m.ipso.commit_replans), (16, 3));
         assert_eq!(m.ipso.action_steps, 4);
         assert_eq!(m.ipso.w_goal, 0.01);
+        assert_eq!(m.ipso.policy_samples, 16, "default 8");
         // PushT's redirects need distances in pixels, not the maze's default cells.
         let cells = MethodArgs {
             redirected_samples: Some(8),

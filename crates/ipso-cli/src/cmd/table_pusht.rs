@@ -2,9 +2,9 @@
 //! Guided, Policy without obstacle — plus the model-error rows (IPSO and PHR with the weak
 //! keypoint model), the simulator-oracle row, and IPSO with the terms beyond the reference
 //! method (policy-sample variants, goal terms, finish pick; all three models, and the model
-//! trained also on IPSO's own trials with the shipped one as a second checker), on the same
-//! seeded trials, as markdown and JSON with the reference paper's numbers beside ours. Each
-//! column resumes independently.
+//! trained also on IPSO's own trials with the shipped one as a second checker, with 8 and 16
+//! policy draws per replan), on the same seeded trials, as markdown and JSON with the
+//! reference paper's numbers beside ours. Each column resumes independently.
 
 use super::eval_pusht::{EvalPushTArgs, evaluate};
 use super::methods::MethodArgs;
@@ -70,6 +70,9 @@ enum Extras {
     /// policy-sample variants, the goal distance in CEM's objective, the finish pick of the
     /// policy's draws and the swept agent check.
     Finish,
+    /// [`Extras::Finish`] with 16 policy draws per replan instead of 8
+    /// (`configs/methods/pusht_finish16.toml`).
+    Finish16,
 }
 
 /// A column with an obstacle sampled by the protocol, with the given planning model.
@@ -92,7 +95,7 @@ const fn with_obstacle(
 }
 
 /// The table's columns, left to right.
-const COLUMNS: [Column; 13] = [
+const COLUMNS: [Column; 14] = [
     with_obstacle("Policy", "policy", "full", Some(13), Extras::None),
     with_obstacle("Planner", "planner", "full", Some(0), Extras::None),
     with_obstacle(
@@ -153,6 +156,16 @@ const COLUMNS: [Column; 13] = [
             Extras::Finish,
         )
     },
+    Column {
+        check_models: &["full"],
+        ..with_obstacle(
+            "IPSO + finish, 16 draws (own-data model, full as checker)",
+            "ipso",
+            OWN_DATA_MODEL,
+            None,
+            Extras::Finish16,
+        )
+    },
 ];
 
 /// The keypoint model trained also on IPSO's own trials (`configs/pusht_dynamics_own_data.toml`).
@@ -160,11 +173,15 @@ const OWN_DATA_MODEL: &str = "models/pusht_dynamics/own_data";
 
 /// The settings of a column: the table's, and for a finish column also 8 random-walk copies
 /// of each policy sample at 10 px per step, `w_goal = 0.005`, `sample_pick = "finish"` and the
-/// swept agent check (`configs/methods/pusht_finish.toml`), each where the table's settings
-/// leave it unset (all chosen on seeds 5 and 6).
+/// swept agent check (`configs/methods/pusht_finish.toml`), and 16 policy draws for
+/// [`Extras::Finish16`] (`pusht_finish16.toml`), each where the table's settings leave it
+/// unset (all chosen on seeds 5 and 6).
 fn column_settings(settings: &MethodArgs, extras: Extras) -> MethodArgs {
     let mut s = settings.clone();
-    if extras == Extras::Finish {
+    if extras == Extras::Finish16 {
+        s.policy_samples = s.policy_samples.or(Some(16));
+    }
+    if extras != Extras::None {
         s.policy_variants = s.policy_variants.or(Some(8));
         s.variant_std = s.variant_std.or(Some(10.0));
         s.w_goal = s.w_goal.or(Some(0.005));
@@ -180,6 +197,7 @@ impl Column {
         let extra = match self.extras {
             Extras::None => "",
             Extras::Finish => "-finish",
+            Extras::Finish16 => "-finish16",
         };
         // A model directory is named by its last part, checkers after a `+`.
         let short = |m: &str| m.rsplit('/').next().unwrap_or(m).to_string();
@@ -290,6 +308,15 @@ mod tests {
         assert!(on.swept_agent);
         // The same settings as the shipped methods file, so its runs resume here.
         assert_eq!(shipped_file("pusht_finish"), on);
+        let wide = column_settings(&plain, Extras::Finish16)
+            .resolve(Task::PushT)
+            .unwrap();
+        assert_eq!(shipped_file("pusht_finish16"), wide);
+        assert_eq!((on.ipso.policy_samples, wide.ipso.policy_samples), (8, 16));
+        assert_eq!(
+            (wide.ipso.sample_pick, wide.ipso.policy_variants),
+            (SamplePick::Finish, 8)
+        );
         let off = column_settings(&plain, Extras::None)
             .resolve(Task::PushT)
             .unwrap();
@@ -316,5 +343,6 @@ mod tests {
         assert_eq!(COLUMNS[2].dir(), "ipso-full-sampled");
         assert_eq!(COLUMNS[10].dir(), "ipso-finish-weak-sampled");
         assert_eq!(COLUMNS[12].dir(), "ipso-finish-own_data+full-sampled");
+        assert_eq!(COLUMNS[13].dir(), "ipso-finish16-own_data+full-sampled");
     }
 }
