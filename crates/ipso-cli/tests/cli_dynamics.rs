@@ -72,34 +72,27 @@ fn bad_configs_and_missing_inputs() {
     assert_eq!(code, 1);
     assert!(err.contains("invalid config"), "{err}");
 
+    // The tiny config with one setting made invalid: each is refused by name.
     let cfg = tiny_config(&dir, &dir.join("m"));
-    let zero = dir.join("zero.toml");
-    std::fs::write(
-        &zero,
-        std::fs::read_to_string(&cfg)
-            .unwrap()
-            .replace("epochs = 1", "epochs = 0"),
-    )
-    .unwrap();
-    let (code, _, err) = ipso(
-        &["dynamics", "train", "--config", zero.to_str().unwrap()],
-        None,
-    );
-    assert_eq!(code, 1);
-    assert!(err.contains("epochs must be positive"), "{err}");
     let text = std::fs::read_to_string(&cfg).unwrap();
-    assert!(text.contains("[train]\n"));
-    std::fs::write(
-        &zero,
-        text.replace("[train]\n", "[train]\nrecorded_repeat = 0\n"),
-    )
-    .unwrap();
-    let (code, _, err) = ipso(
-        &["dynamics", "train", "--config", zero.to_str().unwrap()],
-        None,
-    );
-    assert_eq!(code, 1);
-    assert!(err.contains("recorded_repeat must be positive"), "{err}");
+    let zero = dir.join("zero.toml");
+    for (from, to, want) in [
+        ("epochs = 1", "epochs = 0", "epochs must be positive"),
+        (
+            "[train]\n",
+            "[train]\nrecorded_repeat = 0\n",
+            "recorded_repeat must be positive",
+        ),
+    ] {
+        assert!(text.contains(from), "{from:?}");
+        std::fs::write(&zero, text.replace(from, to)).unwrap();
+        let (code, _, err) = ipso(
+            &["dynamics", "train", "--config", zero.to_str().unwrap()],
+            None,
+        );
+        assert_eq!(code, 1);
+        assert!(err.contains(want), "{err}");
+    }
 
     // No dataset: unset variable, then a folder without the store.
     let (code, _, err) = ipso(

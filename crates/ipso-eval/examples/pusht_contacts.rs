@@ -11,10 +11,9 @@
 
 use ipso_dynamics::DynamicsModel;
 use ipso_dynamics::pusht::oracle::OracleDynamics;
+use ipso_envs::pusht::Obstacle;
 use ipso_envs::pusht::keypoints::{KEYPOINT_OBS_DIM, pose_from_obs};
 use ipso_envs::pusht::obstacle::t_signed_distance;
-use ipso_envs::pusht::{Obstacle, PushT, PushTParams};
-use ipso_eval::pusht::{PushTRunOptions, run_pusht_trial};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller, Decision};
@@ -35,7 +34,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (cfg, swept) = common::ipso_settings(arg(4)?)?;
     let dir = args.get(5).map_or("models/pusht", String::as_str);
     let policy = Arc::new(DiffusionPolicy::load(Path::new(dir))?);
-    let params = PushTParams::default();
     let (trial, obstacle) = common::obstacle_trial(index, seed)?;
     let cost = common::pusht_cost(model.clone(), obstacle, swept);
     let mut ctrl = Probe {
@@ -45,13 +43,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         obstacle,
         lines: Vec::new(),
     };
-    let mut env = PushT::new(params.clone());
-    let opts = PushTRunOptions {
-        obs_steps: policy.meta.obs_steps,
-        seed,
-        keep_scenes: true,
-    };
-    let (rec, trace) = run_pusht_trial(&mut env, &trial, &mut ctrl, &opts)?;
+    let (rec, trace) = common::run_kept_trial(&policy, &trial, &mut ctrl, seed)?;
     println!(
         "trial {index} of seed {seed}: obstacle at ({:.0}, {:.0}) r {:.0}",
         obstacle.center[0], obstacle.center[1], obstacle.radius

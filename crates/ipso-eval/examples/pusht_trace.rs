@@ -12,11 +12,11 @@
 //! how far the agent travels during the call's chunk (px) in place of the clearances.
 
 use ipso_dynamics::pusht::oracle::OracleDynamics;
+use ipso_envs::pusht::PushTParams;
 use ipso_envs::pusht::coverage::coverage;
 use ipso_envs::pusht::obstacle::t_signed_distance;
 use ipso_envs::pusht::shape::Pose;
-use ipso_envs::pusht::{PushT, PushTParams};
-use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, SceneState, make_pusht_trials, run_pusht_trial};
+use ipso_eval::pusht::{EnvSeeds, SceneState, make_pusht_trials};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller, Decision};
@@ -54,14 +54,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         inner: IpsoController::new(policy.clone(), cost, cfg, Objective::Ipso)?,
         committed: Vec::new(),
     };
-    let mut env = PushT::new(params.clone());
-    let goal = env.goal();
-    let opts = PushTRunOptions {
-        obs_steps: policy.meta.obs_steps,
-        seed,
-        keep_scenes: true,
-    };
-    let (rec, trace) = run_pusht_trial(&mut env, &trial, &mut ctrl, &opts)?;
+    let goal = params.goal();
+    let (rec, trace) = common::run_kept_trial(&policy, &trial, &mut ctrl, seed)?;
     println!(
         "trial {index} of seed {seed}: obstacle at ({:.0}, {:.0}) r {:.0}; goal ({:.0}, {:.0}, {:.2})",
         obstacle.center[0], obstacle.center[1], obstacle.radius, goal.x, goal.y, goal.angle
@@ -100,14 +94,8 @@ fn trace_policy(index: usize, seed: u64, dir: &str) -> Result<(), Box<dyn std::e
     let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir))?);
     let trials = make_pusht_trials(index + 1, seed, EnvSeeds::Random, None)?;
     let mut ctrl = ipso_steer::PolicyController::new(policy.clone());
-    let mut env = PushT::new(PushTParams::default());
-    let goal = env.goal();
-    let opts = PushTRunOptions {
-        obs_steps: policy.meta.obs_steps,
-        seed,
-        keep_scenes: true,
-    };
-    let (rec, trace) = run_pusht_trial(&mut env, &trials[index], &mut ctrl, &opts)?;
+    let goal = PushTParams::default().goal();
+    let (rec, trace) = common::run_kept_trial(&policy, &trials[index], &mut ctrl, seed)?;
     println!("trial {index} of seed {seed}, policy alone, no obstacle");
     println!("step agent(x, y) block(x, y, angle) coverage agent-travel");
     let every = policy.meta.action_steps;

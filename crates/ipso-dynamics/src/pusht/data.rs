@@ -55,6 +55,13 @@ impl Transitions {
         self.action.extend_from_slice(&other.action);
         self.next.extend_from_slice(&other.next);
     }
+
+    /// Append `times` copies of `other`, one after another.
+    pub fn extend_repeated(&mut self, other: &Transitions, times: usize) {
+        for _ in 0..times {
+            self.extend(other);
+        }
+    }
 }
 
 /// The held-out demonstration episodes: `fraction` of them, at least `min`, chosen by `seed`
@@ -214,16 +221,15 @@ pub fn recorded_transitions(path: &std::path::Path) -> Result<Transitions, Strin
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
     {
-        let ep: RecordedEpisode = serde_json::from_str(line)
-            .map_err(|e| format!("{}:{}: not a recorded episode: {e}", path.display(), i + 1))?;
+        let at = |what: String| format!("{}:{}: {what}", path.display(), i + 1);
+        let ep: RecordedEpisode =
+            serde_json::from_str(line).map_err(|e| at(format!("not a recorded episode: {e}")))?;
         if ep.obs.len() != ep.actions.len() + 1 {
-            return Err(format!(
-                "{}:{}: {} observations for {} actions (need one more)",
-                path.display(),
-                i + 1,
+            return Err(at(format!(
+                "{} observations for {} actions (need one more)",
                 ep.obs.len(),
                 ep.actions.len()
-            ));
+            )));
         }
         if ep
             .obs
@@ -232,11 +238,7 @@ pub fn recorded_transitions(path: &std::path::Path) -> Result<Transitions, Strin
             .chain(ep.actions.iter().flatten())
             .any(|v| !v.is_finite())
         {
-            return Err(format!(
-                "{}:{}: a value is not finite",
-                path.display(),
-                i + 1
-            ));
+            return Err(at("a value is not finite".to_string()));
         }
         tr.push_episode(&ep.obs, &ep.actions);
     }

@@ -232,17 +232,13 @@ pub fn train(
     let val = demo_transitions(ds, &held);
     let sim = sim_transitions(&cfg.sim, params);
     let mut data = Transitions::default();
-    for _ in 0..cfg.demo_repeat {
-        data.extend(&demos);
-    }
+    data.extend_repeated(&demos, cfg.demo_repeat);
     let demo_n = data.len();
     data.extend(&sim);
     let mut recorded_n = 0;
     for path in &cfg.recorded {
         let rec = recorded_transitions(path)?;
-        for _ in 0..cfg.recorded_repeat {
-            data.extend(&rec);
-        }
+        data.extend_repeated(&rec, cfg.recorded_repeat);
         recorded_n += rec.len() * cfg.recorded_repeat;
     }
     if data.is_empty() {

@@ -1,4 +1,5 @@
-//! What the PushT examples share: reading a methods file's IPSO settings.
+//! What the PushT examples share: reading a methods file's IPSO settings, picking a trial,
+//! the task cost and running a trial with its scenes kept.
 
 use ipso_steer::ipso::IpsoConfig;
 
@@ -60,4 +61,27 @@ pub fn pusht_cost<D>(
         block_safety: 0.0,
         checkers: Vec::new(),
     }
+}
+
+/// Run `trial` (of run `seed`) with `ctrl` in a fresh default PushT, every scene kept, as the
+/// eval runs it.
+pub fn run_kept_trial(
+    policy: &ipso_policy::DiffusionPolicy,
+    trial: &ipso_eval::pusht::PushTTrial,
+    ctrl: &mut dyn ipso_steer::controller::Controller,
+    seed: u64,
+) -> Result<
+    (
+        ipso_eval::pusht::PushTTrialRecord,
+        ipso_eval::pusht::PushTTrace,
+    ),
+    ipso_policy::error::PolicyError,
+> {
+    let mut env = ipso_envs::pusht::PushT::new(ipso_envs::pusht::PushTParams::default());
+    let opts = ipso_eval::pusht::PushTRunOptions {
+        obs_steps: policy.meta.obs_steps,
+        seed,
+        keep_scenes: true,
+    };
+    ipso_eval::pusht::run_pusht_trial(&mut env, trial, ctrl, &opts)
 }
