@@ -208,6 +208,12 @@ fn pusht_settings_the_policy_or_task_cannot_serve() {
     let (code, err) = run(&["--sampler", "euler"]);
     assert_eq!(code, 1);
     assert!(err.contains("--sampler `euler`"), "{err}");
+    let (code, err) = run(&["--noise-scale", "0"]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("noise_scale must be a positive number"),
+        "{err}"
+    );
     // An ensemble member that is not a model directory is named.
     let (code, err) = run(&["--check-models", "/nonexistent/model"]);
     assert_eq!(code, 1);

@@ -137,6 +137,7 @@ pub fn read_lerobot_config(path: &Path) -> Result<LeRobotSpec> {
             .and_then(Value::as_u64)
             .map_or(10, |v| v as usize),
         sampler: Sampler::Ddim,
+        noise_scale: 1.0,
     };
     Ok(LeRobotSpec {
         unet,

@@ -172,6 +172,19 @@ impl DiffusionPolicy {
         self
     }
 
+    /// The same policy starting its samples from noise of standard deviation `scale` (the
+    /// sampling temperature, an inference setting like [`Self::with_ddim_steps`]). Refused
+    /// unless positive and finite.
+    pub fn with_noise_scale(mut self, scale: f32) -> Result<Self> {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(PolicyError::Config(format!(
+                "noise_scale must be a positive number, got {scale}"
+            )));
+        }
+        self.meta.schedule.noise_scale = scale;
+        Ok(self)
+    }
+
     /// Load a policy directory (`policy.json` + `model.safetensors` or its shards).
     pub fn load(dir: &Path) -> Result<Self> {
         let meta_path = dir.join(META_FILE);
@@ -292,6 +305,10 @@ impl DiffusionPolicy {
             }
         }
         let mut x = randn(rng, rows * per);
+        let scale = self.meta.schedule.noise_scale;
+        if scale != 1.0 {
+            x.iter_mut().for_each(|v| *v *= scale);
+        }
         if self.meta.schedule.sampler == Sampler::Ddpm {
             for t in (0..self.schedule.num_train_steps()).rev() {
                 let eps = self.predict_noise(&x, &vec![t as f32; rows], &conds);

@@ -24,6 +24,19 @@ pub struct ScheduleConfig {
     /// SDEdit-style pulls towards the policy keep to the DDIM steps either way.
     #[serde(default, skip_serializing_if = "Sampler::is_ddim")]
     pub sampler: Sampler,
+    /// Standard deviation of the starting noise of a policy sample (the sampling temperature;
+    /// 1 is the reference, left out of `policy.json`). Below 1 the draws keep nearer the
+    /// conditional mode. Guidance and the pulls towards the policy start from their own noise.
+    #[serde(default = "unit_scale", skip_serializing_if = "is_unit_scale")]
+    pub noise_scale: f32,
+}
+
+fn unit_scale() -> f32 {
+    1.0
+}
+
+fn is_unit_scale(v: &f32) -> bool {
+    *v == 1.0
 }
 
 /// The reverse process a policy samples with.
@@ -68,6 +81,7 @@ impl Default for ScheduleConfig {
             clip_range: 1.0,
             ddim_steps: 10,
             sampler: Sampler::Ddim,
+            noise_scale: 1.0,
         }
     }
 }
@@ -101,6 +115,12 @@ impl NoiseSchedule {
             return Err(format!(
                 "ddim_steps must be in 1..={n}, got {}",
                 config.ddim_steps
+            ));
+        }
+        if !(config.noise_scale.is_finite() && config.noise_scale > 0.0) {
+            return Err(format!(
+                "noise_scale must be a positive number, got {}",
+                config.noise_scale
             ));
         }
         // Stored as f32 values, as the reference keeps them: β in f32, 1 - β in f32, and the

@@ -72,3 +72,65 @@ fn the_sampler_is_saved_with_the_policy_and_the_default_is_not_written() {
     assert_eq!(back.meta.schedule.sampler, Sampler::Ddpm);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Spread of the samples' mean executed step: the root mean square distance of each sample's
+/// mean step from the mean over all samples.
+fn spread(p: &DiffusionPolicy, seqs: &[f32]) -> f64 {
+    let per = p.horizon() * p.action_dim();
+    let means: Vec<[f64; 2]> = seqs
+        .chunks_exact(per)
+        .map(|s| executed_motion(p, s).0)
+        .collect();
+    let n = means.len() as f64;
+    let c = [
+        means.iter().map(|m| m[0]).sum::<f64>() / n,
+        means.iter().map(|m| m[1]).sum::<f64>() / n,
+    ];
+    (means
+        .iter()
+        .map(|m| (m[0] - c[0]).powi(2) + (m[1] - c[1]).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt()
+}
+
+#[test]
+fn a_lower_noise_scale_draws_closer_samples_and_is_saved_only_when_set() {
+    let policy = maze_policy();
+    assert_eq!(policy.meta.schedule.noise_scale, 1.0, "the default");
+    for bad in [0.0f32, -1.0, f32::NAN, f32::INFINITY] {
+        assert!(
+            policy.clone().with_noise_scale(bad).is_err(),
+            "noise scale {bad} accepted"
+        );
+    }
+    // At a junction (cell (5, 5) of the large maze, goal far right) the draws differ.
+    let obs = [5.0f32, 5.0, 7.0, 10.0, 5.0, 5.0, 7.0, 10.0];
+    let draw = |p: &DiffusionPolicy| {
+        p.sample(&obs, 64, &mut ChaCha8Rng::seed_from_u64(4))
+            .unwrap()
+    };
+    let unit = policy.clone().with_noise_scale(1.0).unwrap();
+    assert_eq!(
+        draw(&unit),
+        draw(&policy),
+        "scale 1 is the policy's own sampling"
+    );
+    let cold = policy.clone().with_noise_scale(0.2).unwrap();
+    let (s1, s02) = (spread(&policy, &draw(&policy)), spread(&cold, &draw(&cold)));
+    println!("spread of the mean executed step: scale 1 {s1:.4}, scale 0.2 {s02:.4}");
+    assert!(
+        s1 > 0.0 && s02 < 0.7 * s1,
+        "scale 0.2 spreads {s02}, scale 1 {s1}"
+    );
+
+    let dir = std::env::temp_dir().join(format!("ipso-noise-scale-{}", std::process::id()));
+    policy.save(&dir.join("unit")).unwrap();
+    let text = std::fs::read_to_string(dir.join("unit/policy.json")).unwrap();
+    assert!(!text.contains("noise_scale"), "the default is left out");
+    cold.save(&dir.join("cold")).unwrap();
+    let back = DiffusionPolicy::load(&dir.join("cold")).unwrap();
+    assert_eq!(back.meta.schedule.noise_scale, 0.2);
+    assert_eq!(draw(&back), draw(&cold), "the scale survives save and load");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -94,6 +94,10 @@ pub struct EvalPushTArgs {
     /// its own sampler (in policy.json; the shipped PushT policy: ddim).
     #[arg(long)]
     pub sampler: Option<String>,
+    /// Start the policy's samples from noise of this standard deviation instead of its own
+    /// `noise_scale` (in policy.json; 1 unless written there): the sampling temperature.
+    #[arg(long)]
+    pub noise_scale: Option<f32>,
     /// Method settings (PushT defaults: pixel margins and speeds).
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -259,6 +263,9 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     if let Some(chosen) = sampler_choice {
         policy = Arc::new((*policy).clone().with_sampler(chosen));
     }
+    if let Some(scale) = a.noise_scale {
+        policy = Arc::new((*policy).clone().with_noise_scale(scale)?);
+    }
     let settings = a.settings.resolve(Task::PushT)?;
     let (model, model_file) = PlanningModel::load(&a.model)?;
     let mut checkers = Vec::new();
@@ -300,6 +307,10 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     let policy_sampler = policy.meta.schedule.sampler;
     if !policy_sampler.is_ddim() {
         identity["policy_sampler"] = json!(policy_sampler.name());
+    }
+    let noise_scale = policy.meta.schedule.noise_scale;
+    if noise_scale != 1.0 {
+        identity["policy_noise_scale"] = json!(noise_scale);
     }
     check_same_settings(&out, &identity)?;
     let results_path = out.join("results.jsonl");

@@ -245,6 +245,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             reference_unet: false,
             ddim_steps: None,
             sampler: None,
+            noise_scale: None,
             settings: column_settings(&a.settings, c.extras),
         })?;
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
