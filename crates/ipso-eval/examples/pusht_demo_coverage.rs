@@ -1,0 +1,73 @@
+//! How close do the human PushT demonstrations get to the goal? For each of the 206
+//! demonstrations: the coverage of its recorded states (largest and last) and the coverage after
+//! its last action, replayed in the port (the state after it is not recorded). Success needs
+//! coverage above 0.95, so this bounds what imitation alone shows the policy.
+//!
+//! `IPSO_DATA_DIR=… cargo run --release -p ipso-eval --example pusht_demo_coverage`
+
+use ipso_data::pusht::{PushTDataset, store_path};
+use ipso_envs::pusht::coverage::coverage;
+use ipso_envs::pusht::replay::replay;
+use ipso_envs::pusht::{Pose, PushT, PushTParams};
+
+/// The 10th, 50th and 90th percentiles and the largest value.
+fn quantiles(mut v: Vec<f64>) -> String {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    format!(
+        "p10 {:.3}, median {:.3}, p90 {:.3}, max {:.3}; above 0.95: {} of {n}",
+        v[n / 10],
+        v[n / 2],
+        v[n * 9 / 10],
+        v[n - 1],
+        v.iter().filter(|&&c| c > 0.95).count()
+    )
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let ds = PushTDataset::load(&store_path(None)?, false)?;
+    let params = PushTParams::default();
+    let goal = params.goal();
+    let mut env = PushT::new(params);
+    let (mut largest, mut last, mut after) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut dx, mut dy) = (0.0, 0.0);
+    for i in 0..ds.num_episodes() {
+        let r = ds.episode_range(i)?;
+        let cov: Vec<f64> = r
+            .clone()
+            .map(|t| {
+                let s = &ds.state[t * 5..t * 5 + 5];
+                coverage(&Pose::new(s[2] as f64, s[3] as f64, s[4] as f64), &goal)
+            })
+            .collect();
+        largest.push(cov.iter().copied().fold(0.0, f64::max));
+        last.push(*cov.last().ok_or("an empty demonstration")?);
+        let s = &ds.state[(r.end - 1) * 5..r.end * 5];
+        dx += s[2] as f64 - goal.x;
+        dy += s[3] as f64 - goal.y;
+        let actions = ds.episode_actions(i)?;
+        replay(&mut env, &ds.episode_states(i)?, &actions, |_| {})?;
+        env.try_step(*actions.last().ok_or("no actions")?)?;
+        after.push(coverage(&env.block_pose(), &goal));
+    }
+    let n = ds.num_episodes() as f64;
+    println!("{} demonstrations", ds.num_episodes());
+    println!(
+        "largest coverage of the recorded states: {}",
+        quantiles(largest)
+    );
+    println!(
+        "coverage of the last recorded state:     {}",
+        quantiles(last)
+    );
+    println!(
+        "coverage after the last action (port):   {}",
+        quantiles(after)
+    );
+    println!(
+        "mean offset of the last block position from the goal: ({:.2}, {:.2}) px",
+        dx / n,
+        dy / n
+    );
+    Ok(())
+}
