@@ -32,21 +32,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut largest, mut last, mut after) = (Vec::new(), Vec::new(), Vec::new());
     let (mut dx, mut dy) = (0.0, 0.0);
     for i in 0..ds.num_episodes() {
-        let r = ds.episode_range(i)?;
-        let cov: Vec<f64> = r
-            .clone()
-            .map(|t| {
-                let s = &ds.state[t * 5..t * 5 + 5];
-                coverage(&Pose::new(s[2] as f64, s[3] as f64, s[4] as f64), &goal)
-            })
+        let states = ds.episode_states(i)?;
+        let cov: Vec<f64> = states
+            .iter()
+            .map(|s| coverage(&Pose::new(s[2], s[3], s[4]), &goal))
             .collect();
         largest.push(cov.iter().copied().fold(0.0, f64::max));
         last.push(*cov.last().ok_or("an empty demonstration")?);
-        let s = &ds.state[(r.end - 1) * 5..r.end * 5];
-        dx += s[2] as f64 - goal.x;
-        dy += s[3] as f64 - goal.y;
+        let s = states[states.len() - 1];
+        dx += s[2] - goal.x;
+        dy += s[3] - goal.y;
         let actions = ds.episode_actions(i)?;
-        replay(&mut env, &ds.episode_states(i)?, &actions, |_| {})?;
+        replay(&mut env, &states, &actions, |_| {})?;
         env.try_step(*actions.last().ok_or("no actions")?)?;
         after.push(coverage(&env.block_pose(), &goal));
     }

@@ -6,7 +6,7 @@ use crate::config::UnetConfig;
 use crate::error::{PolicyError, Result, check_finite, io_err};
 use crate::fast::FastUnet;
 use crate::features::ObsFeatures;
-use crate::schedule::{NoiseSchedule, Sampler, ScheduleConfig, randn};
+use crate::schedule::{NoiseSchedule, Sampler, ScheduleConfig, check_noise_scale, randn};
 use crate::unet::{ConditionalUnet1d, named_tensors, unet_from_tensors};
 use crate::weights::{SHARD_BYTES, read_weights, write_weights};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -176,11 +176,7 @@ impl DiffusionPolicy {
     /// sampling temperature, an inference setting like [`Self::with_ddim_steps`]). Refused
     /// unless positive and finite.
     pub fn with_noise_scale(mut self, scale: f32) -> Result<Self> {
-        if !(scale.is_finite() && scale > 0.0) {
-            return Err(PolicyError::Config(format!(
-                "noise_scale must be a positive number, got {scale}"
-            )));
-        }
+        check_noise_scale(scale).map_err(PolicyError::Config)?;
         self.meta.schedule.noise_scale = scale;
         Ok(self)
     }

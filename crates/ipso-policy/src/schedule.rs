@@ -39,6 +39,17 @@ fn is_unit_scale(v: &f32) -> bool {
     *v == 1.0
 }
 
+/// Refuse a starting-noise scale that is not a positive finite number.
+pub fn check_noise_scale(scale: f32) -> Result<(), String> {
+    if scale.is_finite() && scale > 0.0 {
+        Ok(())
+    } else {
+        Err(format!(
+            "noise_scale must be a positive number, got {scale}"
+        ))
+    }
+}
+
 /// The reverse process a policy samples with.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -117,12 +128,7 @@ impl NoiseSchedule {
                 config.ddim_steps
             ));
         }
-        if !(config.noise_scale.is_finite() && config.noise_scale > 0.0) {
-            return Err(format!(
-                "noise_scale must be a positive number, got {}",
-                config.noise_scale
-            ));
-        }
+        check_noise_scale(config.noise_scale)?;
         // Stored as f32 values, as the reference keeps them: β in f32, 1 - β in f32, and the
         // running product accumulated in f64 but rounded to f32 at each step. The f32 rounding
         // of ᾱ matters at the 1e-6 level near t = 0, where √(1 - ᾱ) is steep.
