@@ -3,15 +3,13 @@
 //! apart, a summary with successes and mean max coverage, GIFs of the first trials.
 
 use super::methods::{MethodArgs, MethodSettings, Task};
+use super::planning_model::PlanningModel;
 use super::run_dir::{
     Resumed, check_same_settings, file_fingerprint, load_eval_policy, policy_weights_fingerprint,
     resume_run, write_summaries,
 };
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use ipso_dynamics::DynamicsModel;
-use ipso_dynamics::pusht::model::LearnedDynamics;
-use ipso_dynamics::pusht::oracle::OracleDynamics;
 use ipso_envs::pusht::Obstacle;
 use ipso_envs::pusht::keypoints::world_keypoints;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
@@ -105,62 +103,6 @@ pub struct EvalPushTArgs {
 
 /// Methods `ipso eval pusht` knows.
 pub const PUSHT_METHODS: [&str; 5] = ["policy", "planner", "ipso", "phr", "guided"];
-
-/// A PushT planning model.
-#[derive(Clone)]
-pub enum PlanningModel {
-    /// A learned keypoint model (shared, so cloning a controller's cost copies no weights).
-    Learned(Arc<LearnedDynamics>),
-    /// The simulator.
-    Oracle(Arc<OracleDynamics>),
-}
-
-impl PlanningModel {
-    /// `full`, `weak`, `oracle` or a model directory; also returns the file whose fingerprint
-    /// identifies the model (none for the oracle).
-    pub fn load(name: &str) -> Result<(Self, Option<PathBuf>)> {
-        if name == "oracle" {
-            return Ok((Self::Oracle(Arc::new(OracleDynamics::default())), None));
-        }
-        let dir = match name {
-            "full" | "weak" => PathBuf::from("models/pusht_dynamics").join(name),
-            other => PathBuf::from(other),
-        };
-        let m = ipso_dynamics::pusht::io::load(&dir)
-            .with_context(|| format!("cannot load the PushT dynamics model {}", dir.display()))?;
-        Ok((
-            Self::Learned(Arc::new(m)),
-            Some(dir.join("model.safetensors")),
-        ))
-    }
-}
-
-impl DynamicsModel for PlanningModel {
-    fn state_dim(&self) -> usize {
-        match self {
-            Self::Learned(m) => m.state_dim(),
-            Self::Oracle(o) => o.state_dim(),
-        }
-    }
-    fn action_dim(&self) -> usize {
-        match self {
-            Self::Learned(m) => m.action_dim(),
-            Self::Oracle(o) => o.action_dim(),
-        }
-    }
-    fn predicted_dim(&self) -> usize {
-        match self {
-            Self::Learned(m) => m.predicted_dim(),
-            Self::Oracle(o) => o.predicted_dim(),
-        }
-    }
-    fn predict(&self, state: &[f64], actions: &[f32], horizon: usize, out: &mut Vec<f64>) {
-        match self {
-            Self::Learned(m) => m.predict(state, actions, horizon, out),
-            Self::Oracle(o) => o.predict(state, actions, horizon, out),
-        }
-    }
-}
 
 /// Build the controller of a PushT method; planners know only the obstacles.
 fn pusht_controller(

@@ -11,6 +11,7 @@ pub mod dynamics;
 pub mod eval_maze;
 pub mod eval_pusht;
 pub mod methods;
+pub mod planning_model;
 pub mod replay;
 pub mod run_dir;
 pub mod table;
