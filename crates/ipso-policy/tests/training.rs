@@ -281,3 +281,55 @@ fn warm_start_begins_from_the_policy_weights_and_refuses_another_network() {
     }
     let _ = std::fs::remove_dir_all(&tmp);
 }
+
+#[test]
+fn observation_noise_jitters_only_the_training_batches_and_is_checked() {
+    // The bimodal task with observations that vary (a constant one normalises to a constant,
+    // jitter or not).
+    let mut data = bimodal(20, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    data.obs
+        .iter_mut()
+        .for_each(|v| *v = rng.random_range(-5.0..5.0));
+    let clean_cfg = tiny_config(4);
+    let noisy_cfg = TrainConfig {
+        obs_noise: 0.5,
+        ..clean_cfg.clone()
+    };
+    let mut clean = Trainer::new(clean_cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    let mut noisy = Trainer::new(noisy_cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    // Validation windows stay clean: same weights, same validation loss.
+    let (vc, vn) = (clean.val_loss().unwrap(), noisy.val_loss().unwrap());
+    assert_eq!(vc.to_bits(), vn.to_bits());
+    // Training batches differ: two steps (the warm-up's first has learning rate 0) move the
+    // weights differently.
+    for _ in 0..2 {
+        clean.train_step().unwrap();
+        noisy.train_step().unwrap();
+    }
+    let differ = clean
+        .raw_params()
+        .iter()
+        .flatten()
+        .zip(noisy.raw_params().iter().flatten())
+        .any(|(a, b)| a != b);
+    assert!(differ, "obs_noise = 0.5 left the training step unchanged");
+
+    // Written only when set (so older runs' provenance is unchanged), and read back.
+    let text = serde_json::to_string(&clean_cfg).unwrap();
+    assert!(!text.contains("obs_noise"), "{text}");
+    let back: TrainConfig =
+        serde_json::from_str(&serde_json::to_string(&noisy_cfg).unwrap()).unwrap();
+    assert_eq!(back.obs_noise, 0.5);
+    // A negative or non-finite deviation is refused with a message naming it.
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        let cfg = TrainConfig {
+            obs_noise: bad,
+            ..clean_cfg.clone()
+        };
+        let err = Trainer::new(cfg, &data, serde_json::Value::Null)
+            .err()
+            .expect("refused");
+        assert!(err.to_string().contains("obs_noise"), "{err}");
+    }
+}

@@ -88,11 +88,21 @@ pub struct TrainConfig {
     /// (a warm start: the schedule, optimiser state and EMA begin anew). Relative paths are
     /// taken from the working directory.
     pub init_from: Option<String>,
+    /// Standard deviation of Gaussian noise added to every training observation value, in
+    /// the observation's own units (pixels for PushT), before normalisation (0: off, the
+    /// reference). Validation windows stay clean. Not written when 0.
+    #[serde(skip_serializing_if = "is_zero_f64")]
+    pub obs_noise: f64,
 }
 
 /// Serde helper: leave a zero count out of the written config.
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+/// Serde helper: leave a zero amount out of the written config.
+fn is_zero_f64(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for TrainConfig {
@@ -116,6 +126,7 @@ impl Default for TrainConfig {
             snapshot_every: 0,
             backend: BACKEND_FAST.into(),
             init_from: None,
+            obs_noise: 0.0,
         }
     }
 }
@@ -174,6 +185,12 @@ impl TrainConfig {
             return Err(format!(
                 "backend must be \"{BACKEND_FAST}\" or \"{BACKEND_BURN}\", got {:?}",
                 self.backend
+            ));
+        }
+        if !(self.obs_noise >= 0.0 && self.obs_noise.is_finite()) {
+            return Err(format!(
+                "obs_noise must be a finite standard deviation >= 0, got {}",
+                self.obs_noise
             ));
         }
         if !(self.optim.lr > 0.0 && self.optim.lr.is_finite()) {

@@ -148,10 +148,29 @@ impl<'a> Trainer<'a> {
         self.cfg.backend == BACKEND_FAST
     }
 
-    fn make_batch(&self, ds: &WindowDataset<'_>, picks: &[usize], rng: &mut ChaCha8Rng) -> Batch {
+    /// A batch of the windows `picks`; `obs_noise` > 0 jitters the observations (drawn last,
+    /// so a run without it draws exactly what it always did).
+    fn make_batch(
+        &self,
+        ds: &WindowDataset<'_>,
+        picks: &[usize],
+        obs_noise: f64,
+        rng: &mut ChaCha8Rng,
+    ) -> Batch {
         let (mut cond, mut actions) = (Vec::new(), Vec::new());
         for &i in picks {
             ds.push_window(i, &mut cond, &mut actions);
+        }
+        let noise = randn(rng, actions.len());
+        let t: Vec<usize> = picks
+            .iter()
+            .map(|_| rng.random_range(0..self.schedule.num_train_steps()))
+            .collect();
+        if obs_noise > 0.0 {
+            let jitter = randn(rng, cond.len());
+            for (c, n) in cond.iter_mut().zip(jitter) {
+                *c += (obs_noise * n as f64) as f32;
+            }
         }
         self.meta
             .obs_normalizer
@@ -159,11 +178,6 @@ impl<'a> Trainer<'a> {
             .normalize(&mut cond);
         let cond = self.meta.obs_features.encode(&cond, self.meta.obs_dim);
         self.meta.action_normalizer.normalize(&mut actions);
-        let noise = randn(rng, actions.len());
-        let t: Vec<usize> = picks
-            .iter()
-            .map(|_| rng.random_range(0..self.schedule.num_train_steps()))
-            .collect();
         let noisy = self.schedule.add_noise(&actions, &noise, &t);
         Batch {
             noisy,
@@ -217,7 +231,7 @@ impl<'a> Trainer<'a> {
         let picks: Vec<usize> = (0..self.cfg.batch_size)
             .map(|_| rng.random_range(0..self.train.len()))
             .collect();
-        let batch = self.make_batch(&self.train, &picks, &mut rng);
+        let batch = self.make_batch(&self.train, &picks, self.cfg.obs_noise, &mut rng);
         let lr = self.cfg.optim.lr_at(step, self.cfg.steps);
         let decay = self.cfg.optim.ema_decay(step);
         let optim = self.cfg.optim.clone();
@@ -263,7 +277,7 @@ impl<'a> Trainer<'a> {
         let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed);
         let (mut total, mut count) = (0.0f64, 0usize);
         for chunk in picks.chunks(self.cfg.batch_size.max(1)) {
-            let b = self.make_batch(ds, chunk, &mut rng);
+            let b = self.make_batch(ds, chunk, 0.0, &mut rng);
             let v = match (&net, &model) {
                 (Some(net), _) => Self::fast_loss(net, &b).ok()? as f64,
                 (None, Some(model)) => {
