@@ -204,7 +204,10 @@ fn pusht_settings_the_policy_or_task_cannot_serve() {
     assert!(err.contains("ipso.commit_replans"), "{err}");
     let (code, err) = run(&["--ddim-steps", "0"]);
     assert_eq!(code, 1);
-    assert!(err.contains("ddim_steps"), "{err}");
+    assert!(
+        err.contains("ddim_steps must be in 1..=100, got 0"),
+        "{err}"
+    );
     let (code, err) = run(&["--sampler", "euler"]);
     assert_eq!(code, 1);
     assert!(err.contains("--sampler `euler`"), "{err}");

@@ -6,7 +6,9 @@ use crate::config::UnetConfig;
 use crate::error::{PolicyError, Result, check_finite, io_err};
 use crate::fast::FastUnet;
 use crate::features::ObsFeatures;
-use crate::schedule::{NoiseSchedule, Sampler, ScheduleConfig, check_noise_scale, randn};
+use crate::schedule::{
+    NoiseSchedule, Sampler, ScheduleConfig, check_ddim_steps, check_noise_scale, randn,
+};
 use crate::unet::{ConditionalUnet1d, named_tensors, unet_from_tensors};
 use crate::weights::{SHARD_BYTES, read_weights, write_weights};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -146,12 +148,7 @@ impl DiffusionPolicy {
     /// The same policy sampling with `steps` DDIM steps instead of its own `ddim_steps` (an
     /// inference setting: the weights do not depend on it). Refused outside 1..=training steps.
     pub fn with_ddim_steps(mut self, steps: usize) -> Result<Self> {
-        let n = self.schedule.num_train_steps();
-        if steps == 0 || steps > n {
-            return Err(PolicyError::Config(format!(
-                "ddim_steps must be in 1..={n}, got {steps}"
-            )));
-        }
+        check_ddim_steps(steps, self.schedule.num_train_steps()).map_err(PolicyError::Config)?;
         self.meta.schedule.ddim_steps = steps;
         Ok(self)
     }

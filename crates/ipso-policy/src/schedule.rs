@@ -50,6 +50,17 @@ pub fn check_noise_scale(scale: f32) -> Result<(), String> {
     }
 }
 
+/// Refuse a DDIM step count outside 1..=`num_train_steps`.
+pub fn check_ddim_steps(steps: usize, num_train_steps: usize) -> Result<(), String> {
+    if (1..=num_train_steps).contains(&steps) {
+        Ok(())
+    } else {
+        Err(format!(
+            "ddim_steps must be in 1..={num_train_steps}, got {steps}"
+        ))
+    }
+}
+
 /// The reverse process a policy samples with.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -122,12 +133,7 @@ impl NoiseSchedule {
         if n == 0 {
             return Err("num_train_steps must be positive".into());
         }
-        if config.ddim_steps == 0 || config.ddim_steps > n {
-            return Err(format!(
-                "ddim_steps must be in 1..={n}, got {}",
-                config.ddim_steps
-            ));
-        }
+        check_ddim_steps(config.ddim_steps, n)?;
         check_noise_scale(config.noise_scale)?;
         // Stored as f32 values, as the reference keeps them: β in f32, 1 - β in f32, and the
         // running product accumulated in f64 but rounded to f32 at each step. The f32 rounding
