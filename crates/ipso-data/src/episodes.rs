@@ -39,6 +39,10 @@ pub struct Episodes {
     /// ([`Episodes::with_copies`]) the episode it was made from, so a validation split can
     /// hold out a demonstration together with its copies.
     pub origin: Vec<usize>,
+    /// How many of the last episodes are training-only additions
+    /// ([`Episodes::with_training_only`], e.g. a policy's own successful rollouts): never held
+    /// out for validation, so the validation loss still scores recorded demonstrations only.
+    pub training_only: usize,
 }
 
 impl Episodes {
@@ -58,6 +62,7 @@ impl Episodes {
             actions,
             episode_ends,
             origin,
+            training_only: 0,
         };
         e.validate()?;
         Ok(e)
@@ -88,6 +93,11 @@ impl Episodes {
     /// buffer's episode i (same widths, same number of episodes; lengths may differ).
     pub fn with_copies(mut self, copies: Episodes) -> Result<Self, EpisodeError> {
         copies.validate()?;
+        if self.training_only > 0 || copies.training_only > 0 {
+            return Err(EpisodeError::Inconsistent(
+                "add augmented copies before training-only episodes".into(),
+            ));
+        }
         if copies.obs_dim != self.obs_dim
             || copies.action_dim != self.action_dim
             || copies.num_episodes() != self.num_episodes()
@@ -113,9 +123,31 @@ impl Episodes {
         Ok(self)
     }
 
-    /// True when episode `i` is a recorded episode rather than an augmented copy.
+    /// This buffer followed by `extra`'s episodes as training-only additions (same widths;
+    /// each its own origin, never a validation episode).
+    pub fn with_training_only(mut self, extra: Episodes) -> Result<Self, EpisodeError> {
+        extra.validate()?;
+        if extra.obs_dim != self.obs_dim || extra.action_dim != self.action_dim {
+            return Err(EpisodeError::Inconsistent(format!(
+                "training-only episodes of obs {} / action {} for a buffer of obs {} / action {}",
+                extra.obs_dim, extra.action_dim, self.obs_dim, self.action_dim
+            )));
+        }
+        let (offset, first) = (self.len(), self.num_episodes());
+        self.obs.extend(extra.obs);
+        self.actions.extend(extra.actions);
+        self.episode_ends
+            .extend(extra.episode_ends.iter().map(|e| e + offset));
+        self.origin.extend(first..first + extra.episode_ends.len());
+        self.training_only += extra.episode_ends.len();
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// True when episode `i` is a recorded episode rather than an augmented copy or a
+    /// training-only addition.
     pub fn is_recorded(&self, i: usize) -> bool {
-        self.origin[i] == i
+        self.origin[i] == i && i + self.training_only < self.num_episodes()
     }
 
     /// Check shapes, ordering and finiteness.
@@ -137,6 +169,16 @@ impl Episodes {
             return Err(EpisodeError::Inconsistent(
                 "every episode's origin must be a recorded episode of the buffer".into(),
             ));
+        }
+        let n_ep = self.episode_ends.len();
+        if self.training_only >= n_ep
+            || (n_ep - self.training_only..n_ep).any(|i| self.origin[i] != i)
+        {
+            return Err(EpisodeError::Inconsistent(format!(
+                "{} training-only episodes of {n_ep}: at least one recorded episode must come \
+                 first, and each training-only episode is its own origin",
+                self.training_only
+            )));
         }
         let mut prev = 0;
         for (i, &end) in self.episode_ends.iter().enumerate() {

@@ -254,6 +254,29 @@ mod tests {
     }
 
     #[test]
+    fn training_only_episodes_always_train_and_leave_validation_alone() {
+        let plain = |v: f32, n: usize| {
+            Episodes::new(1, 1, vec![v; n], vec![v; n], (1..=n).collect()).unwrap()
+        };
+        let e = plain(0.0, 50).with_training_only(plain(2.0, 30)).unwrap();
+        assert_eq!((e.num_episodes(), e.training_only), (80, 30));
+        assert!(e.is_recorded(49) && !e.is_recorded(50) && !e.is_recorded(79));
+        assert_eq!(e.obs[50], 2.0);
+        let (train, val) = split_by_origin(&e, 0.1, 7);
+        // The same validation episodes as without the additions, all of which train.
+        assert_eq!(val, split_episodes(50, 0.1, 7).1);
+        assert_eq!(train.len(), 45 + 30);
+        assert!((50..80).all(|i| train.contains(&i)));
+        // Copies come first; widths must match; a buffer of additions only is refused.
+        assert!(e.clone().with_copies(plain(1.0, 80)).is_err());
+        let wide = Episodes::new(2, 1, vec![0.0; 2], vec![0.0], vec![1]).unwrap();
+        assert!(plain(0.0, 5).with_training_only(wide).is_err());
+        let mut all_extra = plain(0.0, 3);
+        all_extra.training_only = 3;
+        assert!(all_extra.validate().is_err());
+    }
+
+    #[test]
     fn split_is_seeded_and_disjoint() {
         let (t1, v1) = split_episodes(50, 0.02, 7);
         let (t2, v2) = split_episodes(50, 0.02, 7);

@@ -47,6 +47,7 @@ fn a_recorded_episode_replays_to_its_own_observations() {
     let (rec, trace) = run_pusht_trial(&mut env, &trial, &mut Square(0), &opts).unwrap();
     let ep = recorded_episode(&rec, &trace.scenes);
     assert_eq!((ep.trial, ep.env_seed), (0, trial.env_seed));
+    assert_eq!(ep.success, Some(rec.success));
     assert_eq!(ep.actions.len(), rec.steps);
     assert_eq!(ep.obs.len(), rec.steps + 1);
     let mut fresh = PushT::new(PushTParams::default());

@@ -1,6 +1,6 @@
 //! Loading demonstrations named in a config (`[data]`), as episode buffers for training.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use ipso_data::episodes::Episodes;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -19,15 +19,25 @@ pub struct DataSpec {
     /// is held out too. Not written when false, so older records still match.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mirror: bool,
+    /// PushT only: an episodes file (`ipso eval pusht --episodes FILE`) whose successful
+    /// trials are added as training-only episodes (a policy's own successes; never held out
+    /// for validation). Relative to the working directory. Not written when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rollouts: Option<PathBuf>,
 }
 
 /// Load the episodes of a data spec.
 pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
-    if spec.mirror && spec.kind != "pusht_keypoints" {
-        bail!(
-            "data.mirror is for PushT (`pusht_keypoints`), not `{}`",
-            spec.kind
-        );
+    for (set, name) in [
+        (spec.mirror, "mirror"),
+        (spec.rollouts.is_some(), "rollouts"),
+    ] {
+        if set && spec.kind != "pusht_keypoints" {
+            bail!(
+                "data.{name} is for PushT (`pusht_keypoints`), not `{}`",
+                spec.kind
+            );
+        }
     }
     match spec.kind.as_str() {
         "maze" => ipso_data::maze_demos::load_maze_demos(&spec.path)
@@ -37,13 +47,16 @@ pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
             let ds = ipso_data::pusht::PushTDataset::load(&store, false)
                 .with_context(|| format!("cannot load the PushT dataset {}", store.display()))?;
             let bad = || format!("{} has inconsistent episodes", store.display());
-            let episodes = ds.to_keypoint_episodes().with_context(bad)?;
-            if !spec.mirror {
-                return Ok(episodes);
+            let mut episodes = ds.to_keypoint_episodes().with_context(bad)?;
+            if spec.mirror {
+                let goal = ipso_envs::pusht::PushTParams::default().goal();
+                let mirrored = ds.mirrored_keypoint_episodes(&goal).with_context(bad)?;
+                episodes = episodes.with_copies(mirrored).with_context(bad)?;
             }
-            let goal = ipso_envs::pusht::PushTParams::default().goal();
-            let mirrored = ds.mirrored_keypoint_episodes(&goal).with_context(bad)?;
-            episodes.with_copies(mirrored).with_context(bad)
+            match &spec.rollouts {
+                None => Ok(episodes),
+                Some(file) => Ok(episodes.with_training_only(successful_rollouts(file)?)?),
+            }
         }
         other => bail!("unknown data kind `{other}` (expected `maze` or `pusht_keypoints`)"),
     }
@@ -58,4 +71,102 @@ fn resolve_pusht_store(path: &Path) -> PathBuf {
         return Path::new(&dir).join(path);
     }
     path.to_path_buf()
+}
+
+/// The successful trials of an episodes file as keypoint episodes: each step's observation and
+/// the action applied from it (the observation after the last action is dropped).
+pub fn successful_rollouts(file: &Path) -> Result<Episodes> {
+    let all = ipso_dynamics::pusht::data::read_recorded_episodes(file).map_err(|e| anyhow!(e))?;
+    if let Some(ep) = all.iter().find(|e| e.success.is_none()) {
+        bail!(
+            "{}: trial {} has no outcome (written before episodes files recorded one); \
+             record the rollouts again with `ipso eval pusht --episodes FILE`",
+            file.display(),
+            ep.trial
+        );
+    }
+    let (mut obs, mut actions, mut ends) = (Vec::new(), Vec::new(), Vec::new());
+    for ep in all
+        .iter()
+        .filter(|e| e.success == Some(true) && !e.actions.is_empty())
+    {
+        obs.extend(ep.obs[..ep.actions.len()].iter().flatten());
+        actions.extend(ep.actions.iter().flatten());
+        ends.push(actions.len() / 2);
+    }
+    if ends.is_empty() {
+        bail!(
+            "{}: none of its {} trials succeeded, so there is no rollout to train on",
+            file.display(),
+            all.len()
+        );
+    }
+    Episodes::new(20, 2, obs, actions, ends)
+        .with_context(|| format!("{} has inconsistent episodes", file.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipso_dynamics::pusht::data::RecordedEpisode;
+
+    /// A recorded trial of `steps` actions whose values count up from `base`.
+    fn episode(trial: usize, steps: usize, base: f32, success: Option<bool>) -> RecordedEpisode {
+        RecordedEpisode {
+            trial,
+            env_seed: trial as u32,
+            obs: (0..=steps).map(|t| [base + t as f32; 20]).collect(),
+            actions: (0..steps).map(|t| [base + t as f32 + 0.5; 2]).collect(),
+            success,
+        }
+    }
+
+    fn write(name: &str, eps: &[RecordedEpisode]) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("ipso-rollouts-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join(name);
+        let lines: Vec<String> = eps
+            .iter()
+            .map(|e| serde_json::to_string(e).unwrap())
+            .collect();
+        std::fs::write(&file, lines.join("\n")).unwrap();
+        file
+    }
+
+    #[test]
+    fn only_successful_rollouts_are_kept_each_step_with_the_action_applied_from_it() {
+        let file = write(
+            "mixed.jsonl",
+            &[
+                episode(0, 3, 0.0, Some(true)),
+                episode(1, 4, 100.0, Some(false)),
+                episode(2, 2, 200.0, Some(true)),
+            ],
+        );
+        let e = successful_rollouts(&file).unwrap();
+        assert_eq!(e.episode_ends, vec![3, 5]);
+        // Step 3 is the second success's first step: observation 200, action 200.5.
+        assert_eq!((e.obs[3 * 20], e.actions[3 * 2]), (200.0, 200.5));
+        // The observation after each last action is dropped: no 3.0 and no 202.0.
+        assert!(!e.obs.contains(&3.0) && !e.obs.contains(&202.0));
+        assert!(!e.obs.contains(&100.0));
+    }
+
+    #[test]
+    fn rollouts_without_outcomes_or_successes_are_refused() {
+        let old = write("old.jsonl", &[episode(0, 3, 0.0, None)]);
+        let err = successful_rollouts(&old).unwrap_err().to_string();
+        assert!(err.contains("no outcome"), "{err}");
+        let failed = write("failed.jsonl", &[episode(0, 3, 0.0, Some(false))]);
+        let err = successful_rollouts(&failed).unwrap_err().to_string();
+        assert!(err.contains("none of its 1 trials succeeded"), "{err}");
+        let maze = DataSpec {
+            kind: "maze".into(),
+            path: "x".into(),
+            mirror: false,
+            rollouts: Some(old),
+        };
+        let err = load_episodes(&maze).unwrap_err().to_string();
+        assert!(err.contains("data.rollouts is for PushT"), "{err}");
+    }
 }

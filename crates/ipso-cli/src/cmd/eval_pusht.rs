@@ -73,8 +73,9 @@ pub struct EvalPushTArgs {
     #[arg(long, default_value_t = 3)]
     pub render_count: usize,
     /// Also append every trial run (not those resumed) to this episodes file: its keypoint
-    /// observations and actions, one JSON line per trial, for dynamics training (`recorded`
-    /// in a dynamics config).
+    /// observations, actions and outcome, one JSON line per trial, for dynamics training
+    /// (`recorded` in a dynamics config) or a policy's training on its own successes
+    /// (`rollouts` in a policy config's `[data]`).
     #[arg(long)]
     pub episodes: Option<PathBuf>,
     /// Output directory (results.jsonl, timing.jsonl, summary.json, timing.json, methods.json).

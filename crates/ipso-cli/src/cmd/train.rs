@@ -51,8 +51,12 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let (file, text) = read_train_file(&a.config)?;
     let out = a.out.clone().unwrap_or(file.out.clone());
     let episodes = load_episodes(&file.data)?;
+    let extra = match episodes.training_only {
+        0 => String::new(),
+        n => format!(" ({n} of them training-only rollouts)"),
+    };
     eprintln!(
-        "data: {} episodes, {} steps, obs {} / action {} per step",
+        "data: {} episodes{extra}, {} steps, obs {} / action {} per step",
         episodes.num_episodes(),
         episodes.len(),
         episodes.obs_dim,

@@ -208,14 +208,17 @@ pub struct RecordedEpisode {
     pub obs: Vec<[f32; OBS_DIM]>,
     /// Actions (T, 2).
     pub actions: Vec<[f32; 2]>,
+    /// Whether the trial succeeded; absent in files written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub success: Option<bool>,
 }
 
-/// The transitions of every episode in an episodes file (JSON lines of
-/// [`RecordedEpisode`]), in file order.
-pub fn recorded_transitions(path: &std::path::Path) -> Result<Transitions, String> {
+/// Every episode of an episodes file (JSON lines of [`RecordedEpisode`]), in file order,
+/// checked: one more observation than actions, all values finite.
+pub fn read_recorded_episodes(path: &std::path::Path) -> Result<Vec<RecordedEpisode>, String> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read the episodes file {}: {e}", path.display()))?;
-    let mut tr = Transitions::default();
+    let mut out = Vec::new();
     for (i, line) in text
         .lines()
         .enumerate()
@@ -240,6 +243,16 @@ pub fn recorded_transitions(path: &std::path::Path) -> Result<Transitions, Strin
         {
             return Err(at("a value is not finite".to_string()));
         }
+        out.push(ep);
+    }
+    Ok(out)
+}
+
+/// The transitions of every episode in an episodes file ([`read_recorded_episodes`]), in file
+/// order.
+pub fn recorded_transitions(path: &std::path::Path) -> Result<Transitions, String> {
+    let mut tr = Transitions::default();
+    for ep in read_recorded_episodes(path)? {
         tr.push_episode(&ep.obs, &ep.actions);
     }
     Ok(tr)

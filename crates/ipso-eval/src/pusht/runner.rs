@@ -178,9 +178,9 @@ pub fn run_pusht_trial(
     Ok((record, trace))
 }
 
-/// A trial as a line of an episodes file (dynamics training data): the keypoint observation of
-/// every kept scene and the action each scene after the first was reached by (empty without
-/// kept scenes).
+/// A trial as a line of an episodes file (dynamics training data, or a policy's own successful
+/// rollouts for its training): the keypoint observation of every kept scene, the action each
+/// scene after the first was reached by (empty without kept scenes), and the trial's outcome.
 pub fn recorded_episode(record: &PushTTrialRecord, scenes: &[SceneState]) -> RecordedEpisode {
     let obs = scenes
         .iter()
@@ -196,6 +196,7 @@ pub fn recorded_episode(record: &PushTTrialRecord, scenes: &[SceneState]) -> Rec
         env_seed: record.env_seed,
         obs,
         actions,
+        success: Some(record.success),
     }
 }
 
