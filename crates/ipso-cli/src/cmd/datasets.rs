@@ -55,7 +55,9 @@ pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
             }
             match &spec.rollouts {
                 None => Ok(episodes),
-                Some(file) => Ok(episodes.with_training_only(successful_rollouts(file)?)?),
+                Some(file) => episodes
+                    .with_training_only(successful_rollouts(file)?)
+                    .with_context(|| format!("cannot add the rollouts of {}", file.display())),
             }
         }
         other => bail!("unknown data kind `{other}` (expected `maze` or `pusht_keypoints`)"),
