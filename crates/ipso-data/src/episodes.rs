@@ -91,7 +91,7 @@ impl Episodes {
 
     /// This buffer followed by `copies`, whose episode i is an augmented copy of this
     /// buffer's episode i (same widths, same number of episodes; lengths may differ).
-    pub fn with_copies(mut self, copies: Episodes) -> Result<Self, EpisodeError> {
+    pub fn with_copies(self, copies: Episodes) -> Result<Self, EpisodeError> {
         copies.validate()?;
         if self.training_only > 0 || copies.training_only > 0 {
             return Err(EpisodeError::Inconsistent(
@@ -112,15 +112,8 @@ impl Episodes {
                 self.action_dim
             )));
         }
-        let offset = self.len();
-        let origins: Vec<usize> = self.origin.clone();
-        self.obs.extend(copies.obs);
-        self.actions.extend(copies.actions);
-        self.episode_ends
-            .extend(copies.episode_ends.iter().map(|e| e + offset));
-        self.origin.extend(origins);
-        self.validate()?;
-        Ok(self)
+        let origins = self.origin.clone();
+        self.append(copies, origins)
     }
 
     /// This buffer followed by `extra`'s episodes as training-only additions (same widths;
@@ -133,13 +126,24 @@ impl Episodes {
                 extra.obs_dim, extra.action_dim, self.obs_dim, self.action_dim
             )));
         }
-        let (offset, first) = (self.len(), self.num_episodes());
-        self.obs.extend(extra.obs);
-        self.actions.extend(extra.actions);
+        let (first, added) = (self.num_episodes(), extra.num_episodes());
+        self.training_only += added;
+        self.append(extra, first..first + added)
+    }
+
+    /// This buffer followed by `other`'s steps and episodes, the appended episodes given
+    /// `origins`; checked again as a whole.
+    fn append(
+        mut self,
+        other: Episodes,
+        origins: impl IntoIterator<Item = usize>,
+    ) -> Result<Self, EpisodeError> {
+        let offset = self.len();
+        self.obs.extend(other.obs);
+        self.actions.extend(other.actions);
         self.episode_ends
-            .extend(extra.episode_ends.iter().map(|e| e + offset));
-        self.origin.extend(first..first + extra.episode_ends.len());
-        self.training_only += extra.episode_ends.len();
+            .extend(other.episode_ends.iter().map(|e| e + offset));
+        self.origin.extend(origins);
         self.validate()?;
         Ok(self)
     }

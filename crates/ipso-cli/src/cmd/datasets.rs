@@ -78,6 +78,9 @@ fn resolve_pusht_store(path: &Path) -> PathBuf {
 /// The successful trials of an episodes file as keypoint episodes: each step's observation and
 /// the action applied from it (the observation after the last action is dropped).
 pub fn successful_rollouts(file: &Path) -> Result<Episodes> {
+    use ipso_dynamics::pusht::OBS_DIM;
+    /// Agent target (x, y) per step.
+    const ACTION_DIM: usize = 2;
     let all = ipso_dynamics::pusht::data::read_recorded_episodes(file).map_err(|e| anyhow!(e))?;
     if let Some(ep) = all.iter().find(|e| e.success.is_none()) {
         bail!(
@@ -94,7 +97,7 @@ pub fn successful_rollouts(file: &Path) -> Result<Episodes> {
     {
         obs.extend(ep.obs[..ep.actions.len()].iter().flatten());
         actions.extend(ep.actions.iter().flatten());
-        ends.push(actions.len() / 2);
+        ends.push(actions.len() / ACTION_DIM);
     }
     if ends.is_empty() {
         bail!(
@@ -103,7 +106,7 @@ pub fn successful_rollouts(file: &Path) -> Result<Episodes> {
             all.len()
         );
     }
-    Episodes::new(20, 2, obs, actions, ends)
+    Episodes::new(OBS_DIM, ACTION_DIM, obs, actions, ends)
         .with_context(|| format!("{} has inconsistent episodes", file.display()))
 }
 
