@@ -66,6 +66,8 @@ fn missing_or_broken_policy_directory() {
     ]);
     assert_eq!(code, 1);
     assert!(err.contains("cannot load the policy"), "{err}");
+    // The OS error is told once, not once by the error and again by its source.
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
 
     let dir = scratch("policy");
     std::fs::write(dir.join("policy.json"), "{ not json").unwrap();
@@ -224,4 +226,9 @@ fn pusht_settings_the_policy_or_task_cannot_serve() {
         err.contains("cannot load the PushT dynamics model /nonexistent/model"),
         "{err}"
     );
+    // A model directory without its files: the OS error is told once.
+    let empty = scratch("empty-model");
+    let (code, err) = run(&["--check-models", empty.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
 }

@@ -11,12 +11,12 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum ResultsError {
     /// File I/O failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A line is not a valid record.
     #[error("{path}:{line}: not a valid result record: {msg}")]
@@ -39,7 +39,7 @@ pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, ResultsErr
         Err(source) => {
             return Err(ResultsError::Io {
                 path: path.to_path_buf(),
-                source,
+                cause: source,
             });
         }
     };
@@ -68,7 +68,7 @@ pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, ResultsErr
 pub fn append_jsonl<T: Serialize>(path: &Path, record: &T) -> Result<(), ResultsError> {
     let io = |source| ResultsError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     };
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io)?;
@@ -101,7 +101,7 @@ where
     lines.retain(|l| keep(l.trial()) && seen.insert(l.trial()));
     let io = |source| ResultsError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     };
     let tmp = path.with_extension("jsonl.tmp");
     let mut text = String::new();

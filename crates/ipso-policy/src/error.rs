@@ -7,12 +7,12 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum PolicyError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A safetensors file is truncated, corrupted or holds an unsupported type.
     #[error("{path}: not a valid safetensors file: {msg}")]
@@ -70,7 +70,7 @@ pub type Result<T> = std::result::Result<T, PolicyError>;
 pub(crate) fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> PolicyError + '_ {
     move |source| PolicyError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     }
 }
 

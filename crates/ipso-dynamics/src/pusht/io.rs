@@ -15,12 +15,12 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ModelIoError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A file's content is malformed.
     #[error("{path}: {msg}")]
@@ -54,7 +54,7 @@ fn invalid(path: &Path, msg: impl Into<String>) -> ModelIoError {
 fn read(path: &Path) -> Result<Vec<u8>, ModelIoError> {
     std::fs::read(path).map_err(|source| ModelIoError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })
 }
 
@@ -62,7 +62,7 @@ fn read(path: &Path) -> Result<Vec<u8>, ModelIoError> {
 fn write(path: &Path, bytes: &[u8]) -> Result<(), ModelIoError> {
     std::fs::write(path, bytes).map_err(|source| ModelIoError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })
 }
 
@@ -70,7 +70,7 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), ModelIoError> {
 pub fn save(model: &LearnedDynamics, dir: &Path) -> Result<(), ModelIoError> {
     std::fs::create_dir_all(dir).map_err(|source| ModelIoError::Io {
         path: dir.to_path_buf(),
-        source,
+        cause: source,
     })?;
     write(&dir.join("config.json"), pretty(&model.config).as_bytes())?;
     let norms = Normalizers {

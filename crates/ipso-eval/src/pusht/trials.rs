@@ -34,14 +34,14 @@ pub enum TrialError {
     #[error(transparent)]
     Reset(#[from] PushTError),
     /// No obstacle placement exists for a start.
-    #[error("trial {trial} (reset seed {seed}): {source}")]
+    #[error("trial {trial} (reset seed {seed}): {cause}")]
     Placement {
         /// Trial index.
         trial: usize,
         /// Reset seed.
         seed: u32,
         /// The sampler's error.
-        source: ObstacleError,
+        cause: ObstacleError,
     },
 }
 
@@ -76,7 +76,7 @@ pub fn make_pusht_trials(
                     Some(placed.map_err(|source| TrialError::Placement {
                         trial: index,
                         seed: env_seed,
-                        source,
+                        cause: source,
                     })?)
                 }
             };

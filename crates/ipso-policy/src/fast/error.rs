@@ -47,12 +47,12 @@ pub enum FastError {
         dtype: String,
     },
     /// The weights file could not be read.
-    #[error("reading {path}: {source}")]
+    #[error("reading {path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The weights file is not valid safetensors.
     #[error("parsing safetensors file {path}: {message}")]

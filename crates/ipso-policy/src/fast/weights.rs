@@ -147,7 +147,7 @@ impl<'a> Loader<'a> {
 pub(crate) fn read_safetensors(path: &Path) -> Result<Vec<u8>, FastError> {
     std::fs::read(path).map_err(|source| FastError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })
 }
 
