@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// Settings of the noise schedule, saved with a checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ScheduleConfig {
     /// Number of training diffusion steps T (100 in the reference).
     pub num_train_steps: usize,

@@ -98,3 +98,42 @@ pub fn run(a: TrainArgs) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The `configs/` files named `*_policy*.toml`, sorted.
+    fn policy_configs() -> Vec<PathBuf> {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+        let mut found: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                let name = p.file_name().unwrap().to_string_lossy();
+                name.contains("_policy") && name.ends_with(".toml")
+            })
+            .collect();
+        found.sort();
+        found
+    }
+
+    #[test]
+    fn every_shipped_policy_config_parses_and_validates() {
+        let files = policy_configs();
+        let names: Vec<String> = files
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        for shipped in ["maze_policy.toml", "pusht_policy.toml"] {
+            assert!(names.iter().any(|n| n == shipped), "{shipped} in {names:?}");
+        }
+        for path in &files {
+            let (file, _) = read_train_file(path).unwrap_or_else(|e| panic!("{e:#}"));
+            file.train
+                .validate()
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(file.train.steps > 0, "{}", path.display());
+        }
+    }
+}

@@ -234,4 +234,22 @@ mod tests {
         let text = serde_json::to_string(&long).unwrap();
         assert!(text.contains("\"pad_after\":62"), "{text}");
     }
+
+    #[test]
+    fn a_misspelt_key_in_any_part_of_the_config_is_refused() {
+        let good = serde_json::to_value(TrainConfig::default()).unwrap();
+        assert!(serde_json::from_value::<TrainConfig>(good.clone()).is_ok());
+        for part in ["optim", "schedule", "network"] {
+            let mut bad = good.clone();
+            bad[part]["warmup"] = serde_json::json!(1000);
+            let e = serde_json::from_value::<TrainConfig>(bad).unwrap_err();
+            assert!(
+                e.to_string().contains("unknown field `warmup`"),
+                "{part}: {e}"
+            );
+        }
+        let mut bad = good;
+        bad["stepz"] = serde_json::json!(10);
+        assert!(serde_json::from_value::<TrainConfig>(bad).is_err());
+    }
 }

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 /// Optimiser and schedule settings (reference: lr 1e-4, betas (0.95, 0.999), eps 1e-8,
 /// weight decay 1e-6, 500 warm-up steps, EMA power 0.75 capped at 0.9999).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct OptimConfig {
     /// Peak learning rate.
     pub lr: f64,

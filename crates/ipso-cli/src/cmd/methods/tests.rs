@@ -150,3 +150,29 @@ fn options_left_off_are_not_written() {
     };
     assert!(toml::to_string(&on).unwrap().contains("safety = 5.0"));
 }
+
+#[test]
+fn every_shipped_methods_file_resolves_for_its_task() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/methods");
+    let mut counts = (0, 0);
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let task = if name.starts_with("maze_") {
+            counts.0 += 1;
+            Task::Maze
+        } else if name.starts_with("pusht_") {
+            counts.1 += 1;
+            Task::PushT
+        } else {
+            panic!("{name}: a methods file is named after its task (maze_ or pusht_)");
+        };
+        let args = MethodArgs {
+            methods: Some(path.clone()),
+            ..Default::default()
+        };
+        args.resolve(task)
+            .unwrap_or_else(|e| panic!("{name}: {e:#}"));
+    }
+    assert!(counts.0 > 0 && counts.1 > 0, "{counts:?}");
+}
