@@ -36,10 +36,10 @@ pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, ResultsErr
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(source) => {
+        Err(cause) => {
             return Err(ResultsError::Io {
                 path: path.to_path_buf(),
-                cause: source,
+                cause,
             });
         }
     };
@@ -66,9 +66,9 @@ pub fn read_jsonl<T: DeserializeOwned>(path: &Path) -> Result<Vec<T>, ResultsErr
 
 /// Append one record as a line.
 pub fn append_jsonl<T: Serialize>(path: &Path, record: &T) -> Result<(), ResultsError> {
-    let io = |source| ResultsError::Io {
+    let io = |cause| ResultsError::Io {
         path: path.to_path_buf(),
-        cause: source,
+        cause,
     };
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io)?;
@@ -99,9 +99,9 @@ where
     let mut lines: Vec<T> = read_jsonl(path)?;
     let mut seen = std::collections::HashSet::new();
     lines.retain(|l| keep(l.trial()) && seen.insert(l.trial()));
-    let io = |source| ResultsError::Io {
+    let io = |cause| ResultsError::Io {
         path: path.to_path_buf(),
-        cause: source,
+        cause,
     };
     let tmp = path.with_extension("jsonl.tmp");
     let mut text = String::new();

@@ -68,9 +68,9 @@ pub type Result<T> = std::result::Result<T, PolicyError>;
 
 /// Wrap an I/O error with its path.
 pub(crate) fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> PolicyError + '_ {
-    move |source| PolicyError::Io {
+    move |cause| PolicyError::Io {
         path: path.to_path_buf(),
-        cause: source,
+        cause,
     }
 }
 

@@ -103,10 +103,10 @@ pub fn run(a: TrainArgs) -> Result<()> {
 mod tests {
     use super::*;
 
-    /// The `configs/` files named `*_policy*.toml`, sorted.
-    fn policy_configs() -> Vec<PathBuf> {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-        let mut found: Vec<PathBuf> = std::fs::read_dir(&dir)
+    #[test]
+    fn every_shipped_policy_config_parses_and_validates() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs");
+        let files: Vec<PathBuf> = std::fs::read_dir(dir)
             .unwrap()
             .map(|e| e.unwrap().path())
             .filter(|p| {
@@ -114,19 +114,11 @@ mod tests {
                 name.contains("_policy") && name.ends_with(".toml")
             })
             .collect();
-        found.sort();
-        found
-    }
-
-    #[test]
-    fn every_shipped_policy_config_parses_and_validates() {
-        let files = policy_configs();
-        let names: Vec<String> = files
-            .iter()
-            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
-            .collect();
         for shipped in ["maze_policy.toml", "pusht_policy.toml"] {
-            assert!(names.iter().any(|n| n == shipped), "{shipped} in {names:?}");
+            assert!(
+                files.iter().any(|p| p.ends_with(shipped)),
+                "{shipped} in {files:?}"
+            );
         }
         for path in &files {
             let (file, _) = read_train_file(path).unwrap_or_else(|e| panic!("{e:#}"));

@@ -52,25 +52,25 @@ fn invalid(path: &Path, msg: impl Into<String>) -> ModelIoError {
 
 /// Read a file, naming it on failure.
 fn read(path: &Path) -> Result<Vec<u8>, ModelIoError> {
-    std::fs::read(path).map_err(|source| ModelIoError::Io {
+    std::fs::read(path).map_err(|cause| ModelIoError::Io {
         path: path.to_path_buf(),
-        cause: source,
+        cause,
     })
 }
 
 /// Write a file, naming it on failure.
 fn write(path: &Path, bytes: &[u8]) -> Result<(), ModelIoError> {
-    std::fs::write(path, bytes).map_err(|source| ModelIoError::Io {
+    std::fs::write(path, bytes).map_err(|cause| ModelIoError::Io {
         path: path.to_path_buf(),
-        cause: source,
+        cause,
     })
 }
 
 /// Write `model` into `dir` (created if needed).
 pub fn save(model: &LearnedDynamics, dir: &Path) -> Result<(), ModelIoError> {
-    std::fs::create_dir_all(dir).map_err(|source| ModelIoError::Io {
+    std::fs::create_dir_all(dir).map_err(|cause| ModelIoError::Io {
         path: dir.to_path_buf(),
-        cause: source,
+        cause,
     })?;
     write(&dir.join("config.json"), pretty(&model.config).as_bytes())?;
     let norms = Normalizers {

@@ -73,10 +73,10 @@ pub fn make_pusht_trials(
                         &env.block_pose(),
                         &env.goal(),
                     );
-                    Some(placed.map_err(|source| TrialError::Placement {
+                    Some(placed.map_err(|cause| TrialError::Placement {
                         trial: index,
                         seed: env_seed,
-                        cause: source,
+                        cause,
                     })?)
                 }
             };

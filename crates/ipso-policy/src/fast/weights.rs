@@ -145,9 +145,9 @@ impl<'a> Loader<'a> {
 
 /// Named f32 tensors of a safetensors file, as a [`Source`].
 pub(crate) fn read_safetensors(path: &Path) -> Result<Vec<u8>, FastError> {
-    std::fs::read(path).map_err(|source| FastError::Io {
+    std::fs::read(path).map_err(|cause| FastError::Io {
         path: path.to_path_buf(),
-        cause: source,
+        cause,
     })
 }
 

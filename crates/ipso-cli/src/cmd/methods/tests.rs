@@ -153,9 +153,9 @@ fn options_left_off_are_not_written() {
 
 #[test]
 fn every_shipped_methods_file_resolves_for_its_task() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/methods");
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/methods");
     let mut counts = (0, 0);
-    for entry in std::fs::read_dir(&dir).unwrap() {
+    for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_string_lossy().into_owned();
         let task = if name.starts_with("maze_") {
