@@ -10,6 +10,8 @@ use crate::zarr::{self, ZarrError};
 use ipso_envs::pusht::Pose;
 use ipso_envs::pusht::keypoints::keypoint_obs;
 use ipso_envs::pusht::mirror::Mirror;
+use ipso_envs::pusht::rigid::RigidMotion;
+use ipso_envs::pusht::shape::P2;
 
 /// Folder name of the store inside the data directory.
 pub const STORE_NAME: &str = "pusht/pusht_cchi_v7_replay.zarr";
@@ -235,17 +237,58 @@ impl PushTDataset {
     /// in the mirrored T's order). Episode i mirrors episode i.
     pub fn mirrored_keypoint_episodes(&self, goal: &Pose) -> Result<Episodes, PushTDataError> {
         let m = Mirror::about_goal(goal);
-        let n = self.len();
-        let mut obs = Vec::with_capacity(n * 20);
-        let mut actions = Vec::with_capacity(n * 2);
-        for t in 0..n {
-            let s = &self.state[t * 5..t * 5 + 5];
-            let [ax, ay, bx, by, angle] = std::array::from_fn(|k| s[k] as f64);
-            let o = keypoint_obs(&m.pose(&Pose::new(bx, by, angle)), m.point([ax, ay]));
-            obs.extend(o.iter().map(|&v| v as f32));
-            let a = &self.action[t * 2..t * 2 + 2];
-            let [x, y] = m.point([a[0] as f64, a[1] as f64]);
-            actions.extend([x as f32, y as f32]);
+        self.mapped_keypoint_episodes(|_| (|p| m.point(p), |q: &Pose| m.pose(q)))
+    }
+
+    /// Every episode moved rigidly ([`ipso_envs::pusht::rigid`]) so that its last recorded
+    /// block pose lies exactly on `goal`: the same pushes, finished at full coverage (no
+    /// demonstration reaches the success coverage as recorded). Episode i moves episode i.
+    pub fn goal_aligned_keypoint_episodes(&self, goal: &Pose) -> Result<Episodes, PushTDataError> {
+        let motions = self.goal_alignments(goal)?;
+        self.mapped_keypoint_episodes(|e| {
+            let m = motions[e];
+            (move |p| m.point(p), move |q: &Pose| m.pose(q))
+        })
+    }
+
+    /// For each episode, the rigid motion that lays its last recorded block pose on `goal`.
+    pub fn goal_alignments(&self, goal: &Pose) -> Result<Vec<RigidMotion>, PushTDataError> {
+        (0..self.num_episodes())
+            .map(|e| {
+                let last = self.episode_range(e)?.end - 1;
+                let [_, _, bx, by, angle] = self.state_row(last);
+                Ok(RigidMotion::carrying(&Pose::new(bx, by, angle), goal))
+            })
+            .collect()
+    }
+
+    /// Step `t`'s state as f64: agent (x, y), block (x, y), angle.
+    fn state_row(&self, t: usize) -> [f64; 5] {
+        std::array::from_fn(|k| self.state[t * 5 + k] as f64)
+    }
+
+    /// Keypoint episodes of the scene mapped step by step: `maps(e)` gives episode e's point
+    /// map (agent, actions) and pose map (the block, whose keypoints are recomputed).
+    fn mapped_keypoint_episodes<P, Q>(
+        &self,
+        maps: impl Fn(usize) -> (P, Q),
+    ) -> Result<Episodes, PushTDataError>
+    where
+        P: Fn(P2) -> P2,
+        Q: Fn(&Pose) -> Pose,
+    {
+        let mut obs = Vec::with_capacity(self.len() * 20);
+        let mut actions = Vec::with_capacity(self.len() * 2);
+        for e in 0..self.num_episodes() {
+            let (point, pose) = maps(e);
+            for t in self.episode_range(e)? {
+                let [ax, ay, bx, by, angle] = self.state_row(t);
+                let o = keypoint_obs(&pose(&Pose::new(bx, by, angle)), point([ax, ay]));
+                obs.extend(o.iter().map(|&v| v as f32));
+                let a = &self.action[t * 2..t * 2 + 2];
+                let [x, y] = point([a[0] as f64, a[1] as f64]);
+                actions.extend([x as f32, y as f32]);
+            }
         }
         Ok(Episodes::new(
             20,

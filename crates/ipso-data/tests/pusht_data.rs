@@ -3,9 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
+use ipso_data::episodes::Episodes;
 use ipso_data::pusht::{PushTDataError, PushTDataset};
 use ipso_data::zarr::{write_f32, write_i64};
-use ipso_envs::pusht::replay::{replay, summarize};
+use ipso_envs::pusht::replay::{ReplayStats, replay, summarize};
 use ipso_envs::pusht::{PushT, PushTParams};
 
 /// A fresh folder for one test.
@@ -130,10 +131,42 @@ fn replay_of_a_subset_meets_the_acceptance_bounds() {
     assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
 }
 
+/// The states (agent, block pose) behind keypoint observations `steps` of `eps`.
+fn episode_states(eps: &Episodes, steps: std::ops::Range<usize>) -> Vec<[f64; 5]> {
+    use ipso_envs::pusht::keypoints::pose_from_obs;
+    steps
+        .map(|t| {
+            let o: Vec<f64> = eps.obs[t * 20..t * 20 + 20]
+                .iter()
+                .map(|&v| v as f64)
+                .collect();
+            let (pose, agent) = pose_from_obs(&o);
+            [agent[0], agent[1], pose.x, pose.y, pose.angle]
+        })
+        .collect()
+}
+
+/// Every fifth episode of `eps` (a transformed copy of the demonstrations of `ds`) replayed in
+/// the port from its first state with its own actions.
+fn replay_every_fifth(ds: &PushTDataset, eps: &Episodes) -> Vec<ReplayStats> {
+    let mut env = PushT::new(PushTParams::default());
+    (0..ds.num_episodes())
+        .step_by(5)
+        .map(|i| {
+            let r = ds.episode_range(i).unwrap();
+            let states = episode_states(eps, r.clone());
+            let actions: Vec<[f64; 2]> = r
+                .map(|t| [eps.actions[t * 2] as f64, eps.actions[t * 2 + 1] as f64])
+                .collect();
+            replay(&mut env, &states, &actions, |_| {}).unwrap()
+        })
+        .collect()
+}
+
 #[test]
 #[ignore = "needs the PushT dataset: set IPSO_DATA_DIR"]
 fn mirrored_demonstrations_follow_the_stored_keypoint_convention_and_replay_in_the_port() {
-    use ipso_envs::pusht::keypoints::{keypoint_obs, pose_from_obs};
+    use ipso_envs::pusht::keypoints::keypoint_obs;
     use ipso_envs::pusht::mirror::Mirror;
     let ds = PushTDataset::load(&real_store(), false).unwrap();
     // The stored keypoints are those of the stored block pose, so keypoints recomputed for a
@@ -164,40 +197,57 @@ fn mirrored_demonstrations_follow_the_stored_keypoint_convention_and_replay_in_t
     let plain = ds.to_keypoint_episodes().unwrap();
     assert_eq!(mirrored.episode_ends, plain.episode_ends);
     let m = Mirror::about_goal(&PushTParams::default().goal());
-    let mut env = PushT::new(PushTParams::default());
-    let stats: Vec<_> = (0..ds.num_episodes())
-        .step_by(5)
-        .map(|i| {
-            let r = ds.episode_range(i).unwrap();
-            let states: Vec<[f64; 5]> = r
-                .clone()
-                .map(|t| {
-                    let o: Vec<f64> = mirrored.obs[t * 20..t * 20 + 20]
-                        .iter()
-                        .map(|&v| v as f64)
-                        .collect();
-                    let (pose, agent) = pose_from_obs(&o);
-                    [agent[0], agent[1], pose.x, pose.y, pose.angle]
-                })
-                .collect();
-            // The mirrored observation is the mirror image of the recorded state.
-            let s0: [f64; 5] = std::array::from_fn(|k| ds.state[r.start * 5 + k] as f64);
-            let want = m.pose(&ipso_envs::pusht::Pose::new(s0[2], s0[3], s0[4]));
-            assert!((states[0][2] - want.x).hypot(states[0][3] - want.y) < 1e-3);
-            let actions: Vec<[f64; 2]> = r
-                .map(|t| {
-                    let a = &mirrored.actions[t * 2..t * 2 + 2];
-                    [a[0] as f64, a[1] as f64]
-                })
-                .collect();
-            replay(&mut env, &states, &actions, |_| {}).unwrap()
-        })
-        .collect();
+    // The mirrored observation is the mirror image of the recorded state.
+    for i in (0..ds.num_episodes()).step_by(5) {
+        let t = ds.episode_range(i).unwrap().start;
+        let s0: [f64; 5] = std::array::from_fn(|k| ds.state[t * 5 + k] as f64);
+        let want = m.pose(&ipso_envs::pusht::Pose::new(s0[2], s0[3], s0[4]));
+        let got = episode_states(&mirrored, t..t + 1)[0];
+        assert!((got[2] - want.x).hypot(got[3] - want.y) < 1e-3);
+    }
+    let stats = replay_every_fifth(&ds, &mirrored);
     // The mirror images of the demonstrations replay in the port within the bounds the
     // recorded ones meet (median 1 px, p90 2 px of largest block error per episode).
     let (median, p90, cov_ok) = summarize(&stats, 0.05);
     println!(
         "{} mirrored episodes: median {median:.3} px, p90 {p90:.3} px, coverage ok {cov_ok:.3}",
+        stats.len()
+    );
+    assert!(median <= 1.0, "median {median}");
+    assert!(p90 <= 2.0, "p90 {p90}");
+    assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
+}
+
+#[test]
+#[ignore = "needs the PushT dataset: set IPSO_DATA_DIR"]
+fn goal_aligned_demonstrations_end_on_the_goal_and_replay_in_the_port() {
+    use ipso_envs::pusht::coverage::coverage;
+    let ds = PushTDataset::load(&real_store(), false).unwrap();
+    let goal = PushTParams::default().goal();
+    let aligned = ds.goal_aligned_keypoint_episodes(&goal).unwrap();
+    assert_eq!(
+        aligned.episode_ends,
+        ds.to_keypoint_episodes().unwrap().episode_ends
+    );
+    // Every demonstration now ends with the block on the goal, where as recorded none passes
+    // coverage 0.95; its first state is the recorded one moved by the episode's motion.
+    let motions = ds.goal_alignments(&goal).unwrap();
+    for (i, m) in motions.iter().enumerate() {
+        let r = ds.episode_range(i).unwrap();
+        let last = episode_states(&aligned, r.end - 1..r.end)[0];
+        let pose = ipso_envs::pusht::Pose::new(last[2], last[3], last[4]);
+        assert!(coverage(&pose, &goal) > 0.999, "episode {i}: {pose:?}");
+        let s0: [f64; 5] = std::array::from_fn(|k| ds.state[r.start * 5 + k] as f64);
+        let first = episode_states(&aligned, r.start..r.start + 1)[0];
+        let want = m.point([s0[0], s0[1]]);
+        assert!((first[0] - want[0]).hypot(first[1] - want[1]) < 1e-3);
+    }
+    // Moved rigidly, the pushes are still what the physics does: the replay stays within the
+    // mirrored demonstrations' bounds.
+    let stats = replay_every_fifth(&ds, &aligned);
+    let (median, p90, cov_ok) = summarize(&stats, 0.05);
+    println!(
+        "{} goal-aligned episodes: median {median:.3} px, p90 {p90:.3} px, coverage ok {cov_ok:.3}",
         stats.len()
     );
     assert!(median <= 1.0, "median {median}");

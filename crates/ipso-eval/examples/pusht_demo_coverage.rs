@@ -28,6 +28,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ds = PushTDataset::load(&store_path(None)?, false)?;
     let params = PushTParams::default();
     let goal = params.goal();
+    // The agent's centre stays this far inside the wall lines at 5 and 506 px.
+    let inset = params.wall_radius + params.agent_radius;
     let mut env = PushT::new(params);
     let (mut largest, mut last, mut after) = (Vec::new(), Vec::new(), Vec::new());
     let (mut dx, mut dy) = (0.0, 0.0);
@@ -65,6 +67,37 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "mean offset of the last block position from the goal: ({:.2}, {:.2}) px",
         dx / n,
         dy / n
+    );
+    // The rigid motions that lay each demonstration's last pose on the goal (data option
+    // `align_to_goal`), and how many moved agent positions leave the walled square.
+    let motions = ds.goal_alignments(&goal)?;
+    let turns = motions
+        .iter()
+        .map(|m| m.turn().abs().to_degrees())
+        .collect();
+    let shifts = motions.iter().map(|m| m.shift()).collect();
+    let aligned = ds.goal_aligned_keypoint_episodes(&goal)?;
+    let (lo, hi) = (5.0 + inset, 506.0 - inset);
+    let outside = aligned
+        .obs
+        .chunks_exact(20)
+        .filter(|o| {
+            [o[18], o[19]]
+                .iter()
+                .any(|&v| (v as f64) < lo || (v as f64) > hi)
+        })
+        .count();
+    println!(
+        "goal alignment turn (degrees): {}",
+        quantiles(turns).split(';').next().unwrap_or("")
+    );
+    println!(
+        "goal alignment shift (px):     {}",
+        quantiles(shifts).split(';').next().unwrap_or("")
+    );
+    println!(
+        "aligned agent positions outside [{lo}, {hi}]: {outside} of {} steps",
+        ds.len()
     );
     Ok(())
 }

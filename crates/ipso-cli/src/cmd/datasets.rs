@@ -19,6 +19,12 @@ pub struct DataSpec {
     /// is held out too. Not written when false, so older records still match.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub mirror: bool,
+    /// PushT only: train on every demonstration moved rigidly so that its last recorded block
+    /// pose lies exactly on the goal (`ipso_envs::pusht::rigid`; none of the recorded ones
+    /// passes the success coverage), in place of the recorded ones (validation too). Not
+    /// with `mirror`. Not written when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub align_to_goal: bool,
     /// PushT only: an episodes file (`ipso eval pusht --episodes FILE`) whose successful
     /// trials are added as training-only episodes (a policy's own successes; never held out
     /// for validation). Relative to the working directory. Not written when absent.
@@ -30,6 +36,7 @@ pub struct DataSpec {
 pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
     for (set, name) in [
         (spec.mirror, "mirror"),
+        (spec.align_to_goal, "align_to_goal"),
         (spec.rollouts.is_some(), "rollouts"),
     ] {
         if set && spec.kind != "pusht_keypoints" {
@@ -39,6 +46,9 @@ pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
             );
         }
     }
+    if spec.mirror && spec.align_to_goal {
+        bail!("data.mirror and data.align_to_goal cannot be combined: choose one");
+    }
     match spec.kind.as_str() {
         "maze" => ipso_data::maze_demos::load_maze_demos(&spec.path)
             .with_context(|| format!("cannot load maze demonstrations {}", spec.path.display())),
@@ -47,9 +57,13 @@ pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
             let ds = ipso_data::pusht::PushTDataset::load(&store, false)
                 .with_context(|| format!("cannot load the PushT dataset {}", store.display()))?;
             let bad = || format!("{} has inconsistent episodes", store.display());
-            let mut episodes = ds.to_keypoint_episodes().with_context(bad)?;
+            let goal = ipso_envs::pusht::PushTParams::default().goal();
+            let mut episodes = if spec.align_to_goal {
+                ds.goal_aligned_keypoint_episodes(&goal).with_context(bad)?
+            } else {
+                ds.to_keypoint_episodes().with_context(bad)?
+            };
             if spec.mirror {
-                let goal = ipso_envs::pusht::PushTParams::default().goal();
                 let mirrored = ds.mirrored_keypoint_episodes(&goal).with_context(bad)?;
                 episodes = episodes.with_copies(mirrored).with_context(bad)?;
             }
@@ -158,7 +172,7 @@ mod tests {
     }
 
     #[test]
-    fn rollouts_without_outcomes_or_successes_are_refused() {
+    fn rollouts_without_successes_and_misplaced_pusht_options_are_refused() {
         let old = write("old.jsonl", &[episode(0, 3, 0.0, None)]);
         let err = successful_rollouts(&old).unwrap_err().to_string();
         assert!(err.contains("no outcome"), "{err}");
@@ -169,9 +183,24 @@ mod tests {
             kind: "maze".into(),
             path: "x".into(),
             mirror: false,
+            align_to_goal: false,
             rollouts: Some(old),
         };
         let err = load_episodes(&maze).unwrap_err().to_string();
         assert!(err.contains("data.rollouts is for PushT"), "{err}");
+        let aligned_maze = DataSpec {
+            align_to_goal: true,
+            rollouts: None,
+            ..maze.clone()
+        };
+        let err = load_episodes(&aligned_maze).unwrap_err().to_string();
+        assert!(err.contains("data.align_to_goal is for PushT"), "{err}");
+        let both = DataSpec {
+            kind: "pusht_keypoints".into(),
+            mirror: true,
+            ..aligned_maze
+        };
+        let err = load_episodes(&both).unwrap_err().to_string();
+        assert!(err.contains("cannot be combined"), "{err}");
     }
 }

@@ -2,7 +2,8 @@
 //!
 //! [`PushT`] is the environment; [`PushTParams`] holds every number, defaulting to the
 //! reference's. Physics lives in [`world`], resets in [`reset`], coverage in [`coverage`],
-//! keypoints in [`keypoints`], pictures in [`render`], run-time obstacles in [`obstacle`].
+//! keypoints in [`keypoints`], pictures in [`render`], run-time obstacles in [`obstacle`], the scene's
+//! symmetries in [`mirror`] and [`rigid`].
 
 pub mod coverage;
 pub mod env;
@@ -13,6 +14,7 @@ pub mod params;
 pub mod render;
 pub mod replay;
 pub mod reset;
+pub mod rigid;
 pub mod shape;
 pub mod world;
 
