@@ -206,11 +206,7 @@ impl PushTDataset {
 
     /// Episode `i`'s states as f64 rows.
     pub fn episode_states(&self, i: usize) -> Result<Vec<[f64; 5]>, PushTDataError> {
-        let r = self.episode_range(i)?;
-        Ok(
-            r.map(|t| std::array::from_fn(|k| self.state[t * 5 + k] as f64))
-                .collect(),
-        )
+        Ok(self.episode_range(i)?.map(|t| self.state_row(t)).collect())
     }
 
     /// Episode `i`'s actions as f64 rows.
