@@ -121,14 +121,7 @@ fn replay_of_a_subset_meets_the_acceptance_bounds() {
             replay(&mut env, &s, &a, |_| {}).unwrap()
         })
         .collect();
-    let (median, p90, cov_ok) = summarize(&stats, 0.05);
-    println!(
-        "{} episodes: median {median:.3} px, p90 {p90:.3} px, coverage ok {cov_ok:.3}",
-        stats.len()
-    );
-    assert!(median <= 1.0, "median {median}");
-    assert!(p90 <= 2.0, "p90 {p90}");
-    assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
+    assert_replays_within_bounds(&stats, "recorded");
 }
 
 /// The states (agent, block pose) behind keypoint observations `steps` of `eps`.
@@ -144,6 +137,19 @@ fn episode_states(eps: &Episodes, steps: std::ops::Range<usize>) -> Vec<[f64; 5]
             [agent[0], agent[1], pose.x, pose.y, pose.angle]
         })
         .collect()
+}
+
+/// Demonstrations, recorded or transformed, replay in the port within the acceptance bounds
+/// (median 1 px, p90 2 px of largest block error per episode, final coverage within 0.05).
+fn assert_replays_within_bounds(stats: &[ReplayStats], what: &str) {
+    let (median, p90, cov_ok) = summarize(stats, 0.05);
+    println!(
+        "{} {what} episodes: median {median:.3} px, p90 {p90:.3} px, coverage ok {cov_ok:.3}",
+        stats.len()
+    );
+    assert!(median <= 1.0, "median {median}");
+    assert!(p90 <= 2.0, "p90 {p90}");
+    assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
 }
 
 /// Every fifth episode of `eps` (a transformed copy of the demonstrations of `ds`) replayed in
@@ -206,16 +212,7 @@ fn mirrored_demonstrations_follow_the_stored_keypoint_convention_and_replay_in_t
         assert!((got[2] - want.x).hypot(got[3] - want.y) < 1e-3);
     }
     let stats = replay_every_fifth(&ds, &mirrored);
-    // The mirror images of the demonstrations replay in the port within the bounds the
-    // recorded ones meet (median 1 px, p90 2 px of largest block error per episode).
-    let (median, p90, cov_ok) = summarize(&stats, 0.05);
-    println!(
-        "{} mirrored episodes: median {median:.3} px, p90 {p90:.3} px, coverage ok {cov_ok:.3}",
-        stats.len()
-    );
-    assert!(median <= 1.0, "median {median}");
-    assert!(p90 <= 2.0, "p90 {p90}");
-    assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
+    assert_replays_within_bounds(&stats, "mirrored");
 }
 
 #[test]
@@ -242,15 +239,7 @@ fn goal_aligned_demonstrations_end_on_the_goal_and_replay_in_the_port() {
         let want = m.point([s0[0], s0[1]]);
         assert!((first[0] - want[0]).hypot(first[1] - want[1]) < 1e-3);
     }
-    // Moved rigidly, the pushes are still what the physics does: the replay stays within the
-    // mirrored demonstrations' bounds.
+    // Moved rigidly, the pushes are still what the physics does.
     let stats = replay_every_fifth(&ds, &aligned);
-    let (median, p90, cov_ok) = summarize(&stats, 0.05);
-    println!(
-        "{} goal-aligned episodes: median {median:.3} px, p90 {p90:.3} px, coverage ok {cov_ok:.3}",
-        stats.len()
-    );
-    assert!(median <= 1.0, "median {median}");
-    assert!(p90 <= 2.0, "p90 {p90}");
-    assert!(cov_ok >= 0.95, "coverage agreement {cov_ok}");
+    assert_replays_within_bounds(&stats, "goal-aligned");
 }

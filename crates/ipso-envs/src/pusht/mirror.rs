@@ -6,7 +6,7 @@
 //! workspace's anti-diagonal, (x, y) → (512 − y, 512 − x), which maps the 512-px square onto
 //! itself (the walls, at 5 and 506 px, are off by 1 px).
 
-use super::shape::{P2, Pose};
+use super::shape::{P2, Pose, wrap_angle};
 
 /// The reflection across the symmetry axis of a goal pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,9 +43,7 @@ impl Mirror {
     pub fn pose(&self, pose: &Pose) -> Pose {
         let [x, y] = self.point([pose.x, pose.y]);
         let angle = 2.0 * self.axis - std::f64::consts::PI - pose.angle;
-        let wrapped = -(std::f64::consts::PI - angle).rem_euclid(std::f64::consts::TAU)
-            + std::f64::consts::PI;
-        Pose::new(x, y, wrapped)
+        Pose::new(x, y, wrap_angle(angle))
     }
 }
 

@@ -4,7 +4,7 @@
 //! as it stays clear of the walls. [`RigidMotion::carrying`] builds the motion that lays one
 //! block pose exactly onto another, e.g. a demonstration's last pose onto the goal.
 
-use super::shape::{P2, Pose};
+use super::shape::{P2, Pose, wrap_angle};
 
 /// A rotation by `turn` about `from` followed by the shift that takes `from` to `to`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,7 +30,7 @@ impl RigidMotion {
 
     /// The rotation angle, wrapped into (−π, π].
     pub fn turn(&self) -> f64 {
-        wrap(self.turn)
+        wrap_angle(self.turn)
     }
 
     /// How far the rotation centre moves, in pixels.
@@ -49,14 +49,8 @@ impl RigidMotion {
     /// (−π, π]).
     pub fn pose(&self, pose: &Pose) -> Pose {
         let [x, y] = self.point([pose.x, pose.y]);
-        Pose::new(x, y, wrap(pose.angle + self.turn))
+        Pose::new(x, y, wrap_angle(pose.angle + self.turn))
     }
-}
-
-/// An angle wrapped into (−π, π].
-fn wrap(angle: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    -(PI - angle).rem_euclid(TAU) + PI
 }
 
 #[cfg(test)]

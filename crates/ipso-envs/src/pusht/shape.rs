@@ -21,6 +21,12 @@ pub struct Pose {
     pub angle: f64,
 }
 
+/// An angle wrapped into (−π, π].
+pub fn wrap_angle(angle: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    -(PI - angle).rem_euclid(TAU) + PI
+}
+
 impl Pose {
     /// A pose from its parts.
     pub const fn new(x: f64, y: f64, angle: f64) -> Self {
