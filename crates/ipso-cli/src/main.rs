@@ -1,4 +1,5 @@
-//! The `ipso` binary: one subcommand per stage (demo, collect, train, eval, table, replay, dynamics, bench).
+//! The `ipso` binary: one subcommand per stage (demo, collect, train, eval, table, replay,
+//! dynamics, bench).
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};

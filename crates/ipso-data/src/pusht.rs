@@ -11,7 +11,7 @@ use ipso_envs::pusht::Pose;
 use ipso_envs::pusht::keypoints::keypoint_obs;
 use ipso_envs::pusht::mirror::Mirror;
 use ipso_envs::pusht::rigid::RigidMotion;
-use ipso_envs::pusht::shape::P2;
+use ipso_envs::pusht::shape::SceneMap;
 
 /// Folder name of the store inside the data directory.
 pub const STORE_NAME: &str = "pusht/pusht_cchi_v7_replay.zarr";
@@ -233,7 +233,7 @@ impl PushTDataset {
     /// in the mirrored T's order). Episode i mirrors episode i.
     pub fn mirrored_keypoint_episodes(&self, goal: &Pose) -> Result<Episodes, PushTDataError> {
         let m = Mirror::about_goal(goal);
-        self.mapped_keypoint_episodes(|_| (|p| m.point(p), |q: &Pose| m.pose(q)))
+        self.mapped_keypoint_episodes(|_| m)
     }
 
     /// Every episode moved rigidly ([`ipso_envs::pusht::rigid`]) so that its last recorded
@@ -241,10 +241,7 @@ impl PushTDataset {
     /// demonstration reaches the success coverage as recorded). Episode i moves episode i.
     pub fn goal_aligned_keypoint_episodes(&self, goal: &Pose) -> Result<Episodes, PushTDataError> {
         let motions = self.goal_alignments(goal)?;
-        self.mapped_keypoint_episodes(|e| {
-            let m = motions[e];
-            (move |p| m.point(p), move |q: &Pose| m.pose(q))
-        })
+        self.mapped_keypoint_episodes(|e| motions[e])
     }
 
     /// For each episode, the rigid motion that lays its last recorded block pose on `goal`.
@@ -263,26 +260,22 @@ impl PushTDataset {
         std::array::from_fn(|k| self.state[t * 5 + k] as f64)
     }
 
-    /// Keypoint episodes of the scene mapped step by step: `maps(e)` gives episode e's point
-    /// map (agent, actions) and pose map (the block, whose keypoints are recomputed).
-    fn mapped_keypoint_episodes<P, Q>(
+    /// Keypoint episodes of the scene mapped step by step, episode e by `map_of(e)`: its
+    /// agent and actions as points, its block as a pose (whose keypoints are recomputed).
+    fn mapped_keypoint_episodes<M: SceneMap>(
         &self,
-        maps: impl Fn(usize) -> (P, Q),
-    ) -> Result<Episodes, PushTDataError>
-    where
-        P: Fn(P2) -> P2,
-        Q: Fn(&Pose) -> Pose,
-    {
+        map_of: impl Fn(usize) -> M,
+    ) -> Result<Episodes, PushTDataError> {
         let mut obs = Vec::with_capacity(self.len() * 20);
         let mut actions = Vec::with_capacity(self.len() * 2);
         for e in 0..self.num_episodes() {
-            let (point, pose) = maps(e);
+            let map = map_of(e);
             for t in self.episode_range(e)? {
                 let [ax, ay, bx, by, angle] = self.state_row(t);
-                let o = keypoint_obs(&pose(&Pose::new(bx, by, angle)), point([ax, ay]));
+                let o = keypoint_obs(&map.pose(&Pose::new(bx, by, angle)), map.point([ax, ay]));
                 obs.extend(o.iter().map(|&v| v as f32));
                 let a = &self.action[t * 2..t * 2 + 2];
-                let [x, y] = point([a[0] as f64, a[1] as f64]);
+                let [x, y] = map.point([a[0] as f64, a[1] as f64]);
                 actions.extend([x as f32, y as f32]);
             }
         }

@@ -7,6 +7,7 @@ use ipso_data::episodes::Episodes;
 use ipso_data::pusht::{PushTDataError, PushTDataset};
 use ipso_data::zarr::{write_f32, write_i64};
 use ipso_envs::pusht::replay::{ReplayStats, replay, summarize};
+use ipso_envs::pusht::shape::SceneMap;
 use ipso_envs::pusht::{PushT, PushTParams};
 
 /// A fresh folder for one test.
@@ -206,7 +207,7 @@ fn mirrored_demonstrations_follow_the_stored_keypoint_convention_and_replay_in_t
     // The mirrored observation is the mirror image of the recorded state.
     for i in (0..ds.num_episodes()).step_by(5) {
         let t = ds.episode_range(i).unwrap().start;
-        let s0: [f64; 5] = std::array::from_fn(|k| ds.state[t * 5 + k] as f64);
+        let s0 = ds.episode_states(i).unwrap()[0];
         let want = m.pose(&ipso_envs::pusht::Pose::new(s0[2], s0[3], s0[4]));
         let got = episode_states(&mirrored, t..t + 1)[0];
         assert!((got[2] - want.x).hypot(got[3] - want.y) < 1e-3);
@@ -234,7 +235,7 @@ fn goal_aligned_demonstrations_end_on_the_goal_and_replay_in_the_port() {
         let last = episode_states(&aligned, r.end - 1..r.end)[0];
         let pose = ipso_envs::pusht::Pose::new(last[2], last[3], last[4]);
         assert!(coverage(&pose, &goal) > 0.999, "episode {i}: {pose:?}");
-        let s0: [f64; 5] = std::array::from_fn(|k| ds.state[r.start * 5 + k] as f64);
+        let s0 = ds.episode_states(i).unwrap()[0];
         let first = episode_states(&aligned, r.start..r.start + 1)[0];
         let want = m.point([s0[0], s0[1]]);
         assert!((first[0] - want[0]).hypot(first[1] - want[1]) < 1e-3);

@@ -11,25 +11,36 @@ use ipso_envs::pusht::replay::replay;
 use ipso_envs::pusht::{Pose, PushT, PushTParams};
 
 /// The 10th, 50th and 90th percentiles and the largest value.
-fn quantiles(mut v: Vec<f64>) -> String {
+fn percentiles(mut v: Vec<f64>) -> String {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     format!(
-        "p10 {:.3}, median {:.3}, p90 {:.3}, max {:.3}; above 0.95: {} of {n}",
+        "p10 {:.3}, median {:.3}, p90 {:.3}, max {:.3}",
         v[n / 10],
         v[n / 2],
         v[n * 9 / 10],
-        v[n - 1],
-        v.iter().filter(|&&c| c > 0.95).count()
+        v[n - 1]
     )
+}
+
+/// The percentiles of a set of coverages and how many pass the success coverage.
+fn quantiles(v: Vec<f64>) -> String {
+    let passed = v.iter().filter(|&&c| c > 0.95).count();
+    let n = v.len();
+    format!("{}; above 0.95: {passed} of {n}", percentiles(v))
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ds = PushTDataset::load(&store_path(None)?, false)?;
     let params = PushTParams::default();
     let goal = params.goal();
-    // The agent's centre stays this far inside the wall lines at 5 and 506 px.
+    // The agent's centre stays this far inside the wall lines (5 and 506 px).
     let inset = params.wall_radius + params.agent_radius;
+    let wall_ends = params.walls.iter().flatten().copied();
+    let (lo, hi) = (
+        wall_ends.clone().fold(f64::INFINITY, f64::min) + inset,
+        wall_ends.fold(f64::NEG_INFINITY, f64::max) - inset,
+    );
     let mut env = PushT::new(params);
     let (mut largest, mut last, mut after) = (Vec::new(), Vec::new(), Vec::new());
     let (mut dx, mut dy) = (0.0, 0.0);
@@ -77,7 +88,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let shifts = motions.iter().map(|m| m.shift()).collect();
     let aligned = ds.goal_aligned_keypoint_episodes(&goal)?;
-    let (lo, hi) = (5.0 + inset, 506.0 - inset);
     let outside = aligned
         .obs
         .chunks_exact(20)
@@ -87,14 +97,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .any(|&v| (v as f64) < lo || (v as f64) > hi)
         })
         .count();
-    println!(
-        "goal alignment turn (degrees): {}",
-        quantiles(turns).split(';').next().unwrap_or("")
-    );
-    println!(
-        "goal alignment shift (px):     {}",
-        quantiles(shifts).split(';').next().unwrap_or("")
-    );
+    println!("goal alignment turn (degrees): {}", percentiles(turns));
+    println!("goal alignment shift (px):     {}", percentiles(shifts));
     println!(
         "aligned agent positions outside [{lo}, {hi}]: {outside} of {} steps",
         ds.len()

@@ -6,7 +6,7 @@
 //! workspace's anti-diagonal, (x, y) → (512 − y, 512 − x), which maps the 512-px square onto
 //! itself (the walls, at 5 and 506 px, are off by 1 px).
 
-use super::shape::{P2, Pose, wrap_angle};
+use super::shape::{P2, Pose, SceneMap, wrap_angle};
 
 /// The reflection across the symmetry axis of a goal pose.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,9 +25,11 @@ impl Mirror {
             axis: goal.angle + std::f64::consts::FRAC_PI_2,
         }
     }
+}
 
+impl SceneMap for Mirror {
     /// The mirror image of a world point.
-    pub fn point(&self, p: P2) -> P2 {
+    fn point(&self, p: P2) -> P2 {
         let (s, c) = (2.0 * self.axis).sin_cos();
         let (dx, dy) = (p[0] - self.center[0], p[1] - self.center[1]);
         [
@@ -40,7 +42,7 @@ impl Mirror {
     /// origin reflected, its angle 2·axis − π − angle (the reflection of a rotation is the
     /// rotation by that angle composed with the T's own block-frame mirror x → −x), wrapped
     /// into (−π, π].
-    pub fn pose(&self, pose: &Pose) -> Pose {
+    fn pose(&self, pose: &Pose) -> Pose {
         let [x, y] = self.point([pose.x, pose.y]);
         let angle = 2.0 * self.axis - std::f64::consts::PI - pose.angle;
         Pose::new(x, y, wrap_angle(angle))

@@ -2,8 +2,8 @@
 //!
 //! [`PushT`] is the environment; [`PushTParams`] holds every number, defaulting to the
 //! reference's. Physics lives in [`world`], resets in [`reset`], coverage in [`coverage`],
-//! keypoints in [`keypoints`], pictures in [`render`], run-time obstacles in [`obstacle`], the scene's
-//! symmetries in [`mirror`] and [`rigid`].
+//! keypoints in [`keypoints`], pictures in [`render`], run-time obstacles in [`obstacle`], the
+//! scene's symmetries in [`mirror`] and [`rigid`] (both [`shape::SceneMap`]s).
 
 pub mod coverage;
 pub mod env;

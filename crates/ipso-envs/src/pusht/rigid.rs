@@ -4,7 +4,7 @@
 //! as it stays clear of the walls. [`RigidMotion::carrying`] builds the motion that lays one
 //! block pose exactly onto another, e.g. a demonstration's last pose onto the goal.
 
-use super::shape::{P2, Pose, wrap_angle};
+use super::shape::{P2, Pose, SceneMap, wrap_angle};
 
 /// A rotation by `turn` about `from` followed by the shift that takes `from` to `to`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,9 +37,11 @@ impl RigidMotion {
     pub fn shift(&self) -> f64 {
         (self.to[0] - self.from[0]).hypot(self.to[1] - self.from[1])
     }
+}
 
+impl SceneMap for RigidMotion {
     /// The image of a world point.
-    pub fn point(&self, p: P2) -> P2 {
+    fn point(&self, p: P2) -> P2 {
         let (s, c) = self.turn.sin_cos();
         let (dx, dy) = (p[0] - self.from[0], p[1] - self.from[1]);
         [self.to[0] + c * dx - s * dy, self.to[1] + s * dx + c * dy]
@@ -47,7 +49,7 @@ impl RigidMotion {
 
     /// The image of a block pose: its body origin moved, its angle turned (wrapped into
     /// (−π, π]).
-    pub fn pose(&self, pose: &Pose) -> Pose {
+    fn pose(&self, pose: &Pose) -> Pose {
         let [x, y] = self.point([pose.x, pose.y]);
         Pose::new(x, y, wrap_angle(pose.angle + self.turn))
     }

@@ -27,6 +27,15 @@ pub fn wrap_angle(angle: f64) -> f64 {
     -(PI - angle).rem_euclid(TAU) + PI
 }
 
+/// A map of the whole scene that keeps the physics valid (a mirror, a rigid motion): where
+/// it sends a world point, and which block pose covers the image of the block at a pose.
+pub trait SceneMap {
+    /// The image of a world point.
+    fn point(&self, p: P2) -> P2;
+    /// The pose of the block that covers the image of the block at `pose`.
+    fn pose(&self, pose: &Pose) -> Pose;
+}
+
 impl Pose {
     /// A pose from its parts.
     pub const fn new(x: f64, y: f64, angle: f64) -> Self {
