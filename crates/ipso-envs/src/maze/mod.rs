@@ -4,7 +4,7 @@
 //! - [`collision`]: exact segment-versus-cell-square contact (steps, not only end points);
 //! - [`obstacle`]: run-time obstacle cells, their signed distance and its gradient;
 //! - [`path`]: BFS shortest routes and alternative near-shortest routes;
-//! - [`env`]: [`MazeEnv`], the [`crate::Env`] of the task;
+//! - [`env`](mod@env): [`MazeEnv`], the [`crate::Env`] of the task;
 //! - [`render`]: [`MazeFigure`], PNG pictures in the style of the paper's Figure 1.
 
 pub mod collision;
