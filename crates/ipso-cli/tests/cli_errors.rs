@@ -173,9 +173,34 @@ fn eval_pusht_rejects_bad_options_and_a_maze_policy() {
     let (code, err) = ipso(&[&base[..], &["--obstacles", "many"]].concat());
     assert_eq!(code, 1);
     assert!(err.contains("--obstacles"), "{err}");
-    let (code, err) = ipso(&[&base[..], &["--jobs", "0"]].concat());
-    assert_eq!(code, 1);
-    assert!(err.contains("--jobs"), "{err}");
+}
+
+#[test]
+fn counts_of_zero_are_usage_errors() {
+    // Zero trials would run nothing and print empty averages; zero jobs would run nothing.
+    for args in [
+        &["eval", "maze", "--trials", "0"][..],
+        &["eval", "pusht", "--trials", "0"],
+        &["eval", "pusht", "--trials", "1", "--jobs", "0"],
+        &["table", "maze", "--trials", "0"],
+        &["table", "pusht", "--jobs", "0"],
+        &[
+            "collect",
+            "maze",
+            "--episodes",
+            "0",
+            "--out",
+            "/nonexistent/d.zarr",
+        ],
+    ] {
+        let (code, err) = ipso(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        let flag = args[args.iter().position(|a| *a == "0").unwrap() - 1];
+        assert!(
+            err.contains(flag) && err.contains("must be at least 1"),
+            "{args:?}: {err}"
+        );
+    }
 }
 
 #[test]

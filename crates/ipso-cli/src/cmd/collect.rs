@@ -26,7 +26,7 @@ pub struct CollectMazeArgs {
     #[arg(long, default_value = "large")]
     pub layout: String,
     /// Number of demonstrations.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = super::at_least_one)]
     pub episodes: usize,
     /// Seed of the generator (episode i depends only on seed and i).
     #[arg(long, default_value_t = 0)]
@@ -61,9 +61,6 @@ pub fn run(c: CollectCommand) -> Result<()> {
 
 fn maze(a: CollectMazeArgs) -> Result<()> {
     let layout = MazeLayout::named_or_file(&a.layout)?;
-    if a.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
     if a.out.exists()
         && !(a.out.is_dir() && (a.out.join(".zgroup").is_file() || is_empty_dir(&a.out)))
     {

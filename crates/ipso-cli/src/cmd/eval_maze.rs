@@ -35,7 +35,7 @@ pub struct EvalMazeArgs {
     #[arg(long, default_value = "policy")]
     pub method: String,
     /// Number of trials.
-    #[arg(long, default_value_t = 33)]
+    #[arg(long, default_value_t = 33, value_parser = super::at_least_one)]
     pub trials: usize,
     /// Run seed (trials and all controller randomness derive from it).
     #[arg(long, default_value_t = 0)]

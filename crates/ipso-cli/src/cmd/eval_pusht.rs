@@ -50,7 +50,7 @@ pub struct EvalPushTArgs {
     #[arg(long, value_delimiter = ',')]
     pub check_models: Vec<String>,
     /// Number of trials.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 60, value_parser = super::at_least_one)]
     pub trials: usize,
     /// Run seed (reset seeds, obstacles and all controller randomness derive from it).
     #[arg(long, default_value_t = 0)]
@@ -64,7 +64,7 @@ pub struct EvalPushTArgs {
     pub obstacles: String,
     /// Trials run at the same time (threads of one pool, which the models' own parallel work
     /// shares); results stay in trial order.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = super::at_least_one)]
     pub jobs: usize,
     /// Write GIFs of the first --render-count trials into this directory.
     #[arg(long)]
@@ -180,9 +180,6 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "sampled" => Some(ObstacleSampler::default()),
         other => bail!("--obstacles `{other}` is not known (use `none` or `sampled`)"),
     };
-    if a.jobs == 0 {
-        bail!("--jobs must be at least 1");
-    }
     let sampler_choice = a
         .sampler
         .as_deref()

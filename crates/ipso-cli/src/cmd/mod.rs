@@ -17,3 +17,13 @@ pub mod run_dir;
 pub mod table;
 pub mod table_pusht;
 pub mod train;
+
+/// Parse a count that must be at least 1 (trials, jobs, episodes): 0 is refused with a usage
+/// error instead of running nothing and printing empty averages.
+pub fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".to_string()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("not a count ({e})")),
+    }
+}

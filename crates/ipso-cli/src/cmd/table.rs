@@ -25,7 +25,7 @@ pub struct TableMazeArgs {
     #[arg(long, default_value = "models/maze")]
     pub policy: PathBuf,
     /// Trials per method.
-    #[arg(long, default_value_t = 33)]
+    #[arg(long, default_value_t = 33, value_parser = super::at_least_one)]
     pub trials: usize,
     /// Run seed.
     #[arg(long, default_value_t = 0)]

@@ -24,13 +24,13 @@ pub struct TablePushTArgs {
     #[arg(long, default_value = "models/pusht")]
     pub policy: PathBuf,
     /// Trials per column.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 60, value_parser = super::at_least_one)]
     pub trials: usize,
     /// Run seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Trials run at the same time.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = super::at_least_one)]
     pub jobs: usize,
     /// Output directory (per-column results, table.md, table.json, timing.json).
     #[arg(long)]
