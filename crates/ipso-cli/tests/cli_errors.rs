@@ -192,6 +192,16 @@ fn counts_of_zero_are_usage_errors() {
             "--out",
             "/nonexistent/d.zarr",
         ],
+        &[
+            "bench",
+            "policy",
+            "--config",
+            "u.toml",
+            "--train-batch",
+            "0",
+        ],
+        &["bench", "policy", "--config", "u.toml", "--repeats", "0"],
+        &["replay", "pusht", "--limit", "0"],
     ] {
         let (code, err) = ipso(args);
         assert_eq!(code, 2, "{args:?}: {err}");
@@ -256,4 +266,58 @@ fn pusht_settings_the_policy_or_task_cannot_serve() {
     let (code, err) = run(&["--check-models", empty.to_str().unwrap()]);
     assert_eq!(code, 1);
     assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+}
+
+#[test]
+fn inputs_that_once_panicked_or_ran_silently_wrong() {
+    let pusht = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/pusht");
+    // The maze demo with a PushT policy: named as the wrong task, not a shape error.
+    let (code, err) = ipso(&["demo", "--policy", pusht]);
+    assert_eq!(code, 1);
+    assert!(err.contains("is not a maze policy"), "{err}");
+
+    // DDIM steps with the DDPM sampler would be ignored.
+    let dir = scratch("odd-options");
+    let out = dir.join("e");
+    let eval = |extra: &[&str]| {
+        let mut args = vec!["eval", "pusht", "--policy", pusht, "--model", "oracle"];
+        args.extend_from_slice(&["--trials", "1"]);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        args.extend_from_slice(extra);
+        ipso(&args)
+    };
+    let (code, err) = eval(&["--sampler", "ddpm", "--ddim-steps", "5"]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("--ddim-steps") && err.contains("ddpm"),
+        "{err}"
+    );
+
+    // --episodes naming a folder fails before the first trial, naming the flag.
+    let (code, err) = eval(&["--episodes", dir.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("--episodes") && err.contains("is a folder"),
+        "{err}"
+    );
+    assert!(!err.contains("trial   0"), "a trial ran first: {err}");
+
+    // A fixture case whose action has one number.
+    let fixture = dir.join("fixture.json");
+    std::fs::write(
+        &fixture,
+        r#"{"cases": [{"seed": 1, "actions": [[100]], "states": [[1, 2, 3, 4, 5]]}]}"#,
+    )
+    .unwrap();
+    let report = dir.join("r.json");
+    let (code, err) = ipso(&[
+        "replay",
+        "pusht-fixture",
+        "--fixture",
+        fixture.to_str().unwrap(),
+        "--out",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1);
+    assert!(err.contains("an action needs 2 numbers"), "{err}");
 }

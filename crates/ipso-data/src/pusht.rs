@@ -43,6 +43,20 @@ pub enum PushTDataError {
         /// Shape wanted, in words.
         expected: String,
     },
+    /// An array holds NaN or infinity.
+    #[error("PushT store {store}: {array} holds {value} at step {step} (episode {episode})")]
+    NotFinite {
+        /// Store path.
+        store: PathBuf,
+        /// Array name.
+        array: &'static str,
+        /// The value found.
+        value: f32,
+        /// Step index (row of the array).
+        step: usize,
+        /// Episode holding that step.
+        episode: usize,
+    },
     /// `meta/episode_ends` is not increasing or does not end at the step count.
     #[error("PushT store {store}: bad meta/episode_ends: {reason}")]
     EpisodeEnds {
@@ -145,6 +159,22 @@ impl PushTDataset {
                 "the last episode ends at {:?}, but the arrays hold {n} steps",
                 episode_ends.last()
             )));
+        }
+        for (array, data, width) in [
+            ("data/state", &state.data, 5),
+            ("data/action", &action.data, 2),
+            ("data/keypoint", &keypoint.data, 18),
+        ] {
+            if let Some(k) = data.iter().position(|v| !v.is_finite()) {
+                let step = k / width;
+                return Err(PushTDataError::NotFinite {
+                    store: store.to_path_buf(),
+                    array,
+                    value: data[k],
+                    step,
+                    episode: episode_ends.partition_point(|&e| e <= step),
+                });
+            }
         }
         let img = if with_images {
             Some(Self::load_images(store, n)?)

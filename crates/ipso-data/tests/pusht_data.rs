@@ -84,6 +84,26 @@ fn malformed_stores_give_clear_errors() {
     let err = PushTDataset::load(&store, false).unwrap_err();
     assert!(matches!(err, PushTDataError::EpisodeEnds { .. }), "{err}");
 
+    // A NaN in the middle of the second episode (step 4, agent y) is named with its place.
+    let store = scratch("nan");
+    write_store(&store, 7, &[3, 7]);
+    let mut state: Vec<f32> = (0..35).map(|i| i as f32).collect();
+    state[4 * 5 + 1] = f32::NAN;
+    write_f32(&store, "data/state", &state, &[7, 5]).unwrap();
+    let err = PushTDataset::load(&store, false).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PushTDataError::NotFinite {
+                array: "data/state",
+                step: 4,
+                episode: 1,
+                ..
+            }
+        ),
+        "{err}"
+    );
+
     let store = scratch("noaction");
     write_store(&store, 3, &[3]);
     std::fs::remove_dir_all(store.join("data/action")).unwrap();

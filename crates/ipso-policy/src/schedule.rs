@@ -128,7 +128,8 @@ fn cosine_alpha_bar(t: f64) -> f64 {
 }
 
 impl NoiseSchedule {
-    /// Build the schedule (fails on zero steps).
+    /// Build the schedule (fails on zero steps, a DDIM step count, noise scale or clip range
+    /// out of range).
     pub fn new(config: ScheduleConfig) -> Result<Self, String> {
         let n = config.num_train_steps;
         if n == 0 {
@@ -136,6 +137,12 @@ impl NoiseSchedule {
         }
         check_ddim_steps(config.ddim_steps, n)?;
         check_noise_scale(config.noise_scale)?;
+        if config.clip_sample && !(config.clip_range.is_finite() && config.clip_range > 0.0) {
+            return Err(format!(
+                "clip_range must be a positive number when clip_sample is on, got {}",
+                config.clip_range
+            ));
+        }
         // Stored as f32 values, as the reference keeps them: β in f32, 1 - β in f32, and the
         // running product accumulated in f64 but rounded to f32 at each step. The f32 rounding
         // of ᾱ matters at the 1e-6 level near t = 0, where √(1 - ᾱ) is steep.

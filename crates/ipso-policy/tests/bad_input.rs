@@ -249,3 +249,24 @@ fn ddim_step_counts_outside_the_schedule_are_refused() {
     assert_eq!(fifty.meta.schedule.ddim_steps, 50);
     assert_ne!(draw(&fifty), draw(&policy));
 }
+
+#[test]
+fn a_clip_range_that_is_not_positive_is_refused_when_clipping() {
+    use ipso_policy::schedule::NoiseSchedule;
+    for bad in [-1.0, 0.0, f32::NAN] {
+        let cfg = ScheduleConfig {
+            clip_sample: true,
+            clip_range: bad,
+            ..ScheduleConfig::default()
+        };
+        let e = NoiseSchedule::new(cfg).unwrap_err();
+        assert!(e.contains("clip_range"), "{bad}: {e}");
+    }
+    // Without clipping the range is never used, so it is not checked.
+    let unclipped = ScheduleConfig {
+        clip_sample: false,
+        clip_range: -1.0,
+        ..ScheduleConfig::default()
+    };
+    assert!(NoiseSchedule::new(unclipped).is_ok());
+}

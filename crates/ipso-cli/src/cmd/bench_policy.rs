@@ -32,13 +32,13 @@ pub struct BenchPolicyArgs {
     #[arg(long)]
     pub config: PathBuf,
     /// Batch sizes of the forward benchmark.
-    #[arg(long, value_delimiter = ',', default_value = "1,64,256,1024")]
+    #[arg(long, value_delimiter = ',', default_value = "1,64,256,1024", value_parser = super::at_least_one)]
     pub batches: Vec<usize>,
     /// Timed repetitions per measurement (after one warm-up).
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = 7, value_parser = super::at_least_one)]
     pub repeats: usize,
     /// Batch of the training-step benchmark.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = 256, value_parser = super::at_least_one)]
     pub train_batch: usize,
     /// Skip the burn reference forward (slow at large batches).
     #[arg(long)]
@@ -56,7 +56,7 @@ pub struct BenchPolicyArgs {
 
 fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
     f();
-    let mut t: Vec<f64> = (0..repeats.max(1))
+    let mut t: Vec<f64> = (0..repeats)
         .map(|_| {
             let s = Instant::now();
             f();
@@ -216,6 +216,7 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
     let cfg: UnetConfig =
         toml::from_str(&text).with_context(|| format!("invalid config {}", a.config.display()))?;
     cfg.validate().map_err(anyhow::Error::msg)?;
+    super::run_dir::check_outputs(None, Some(("--out", &a.out)))?;
     let policy = policy_for(&cfg)?;
     let params: usize = param_values(&policy.unet).iter().map(Vec::len).sum();
     let threads = rayon::current_num_threads();
@@ -325,10 +326,8 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
             "omp_wait_policy": omp_wait_policy(),
         })),
     });
-    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)?;
-    }
-    std::fs::write(&a.out, serde_json::to_string_pretty(&report)?)?;
+    std::fs::write(&a.out, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("cannot write {}", a.out.display()))?;
     println!("{}", serde_json::to_string_pretty(&report)?);
     eprintln!("written to {}", a.out.display());
     Ok(())

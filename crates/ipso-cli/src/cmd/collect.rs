@@ -38,17 +38,17 @@ pub struct CollectMazeArgs {
     #[arg(long)]
     pub render: Option<PathBuf>,
     /// How many demonstrations the PNG shows.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = super::at_least_one)]
     pub render_count: usize,
     /// Largest offset of a start from its cell centre, per axis (cells; default 0.2).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub start_jitter: Option<f64>,
     /// Largest offset of a goal from its cell centre, per axis (cells; default 0: centres).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub goal_jitter: Option<f64>,
     /// Wall clearance required within one cell of the start (cells; default 0: off, the
     /// wall margin of 0.25 everywhere); lets `--start-jitter` reach up to 0.5 minus it.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub start_clearance: Option<f64>,
 }
 
@@ -118,7 +118,7 @@ fn maze(a: CollectMazeArgs) -> Result<()> {
     );
     println!("wrote {}", a.out.display());
     if let Some(png) = &a.render {
-        let k = a.render_count.clamp(1, n);
+        let k = a.render_count.min(n);
         demo_figure(&layout, &demos[..k]).save_png(png)?;
         println!("wrote {} ({k} demonstrations)", png.display());
     }

@@ -1,11 +1,12 @@
 //! `ipso demo`: one maze episode with the shipped policy, written as a PNG.
 
 use super::eval_maze::render_trial;
-use super::run_dir::load_policy;
+use super::run_dir::load_eval_policy;
 use anyhow::Result;
 use clap::Args;
 use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams};
-use ipso_eval::maze::{MazeRunOptions, make_trials, run_maze_trial};
+use ipso_eval::maze::{MazeRunOptions, draw_trial, run_maze_trial};
+use ipso_eval::seeds::trial_rng;
 use ipso_steer::controller::PolicyController;
 use std::path::PathBuf;
 
@@ -26,8 +27,8 @@ pub struct DemoArgs {
 /// Run the demo.
 pub fn run(a: DemoArgs) -> Result<()> {
     let layout = MazeLayout::large();
-    let policy = load_policy(&a.policy)?;
-    let trial = make_trials(&layout, a.trial + 1, 0)[a.trial];
+    let policy = load_eval_policy(&a.policy, false, 4, "maze")?;
+    let trial = draw_trial(&layout, a.trial, &mut trial_rng(0, a.trial));
     let mut env = MazeEnv::new(layout.clone(), MazeParams::default())?;
     let mut ctrl = PolicyController::new(policy.clone());
     let opts = MazeRunOptions {

@@ -154,6 +154,14 @@ fn run_eval(a: EvalDynArgs) -> Result<()> {
     );
     let params = PushTParams::default();
     let horizons = [1, 8, 16];
+    // Every window starts with the longest horizon of recorded steps after it.
+    let longest = horizons[horizons.len() - 1];
+    let long_enough = |&i: &usize| ds.episode_range(i).is_ok_and(|r| r.len() > longest);
+    if !held.iter().any(long_enough) {
+        bail!(
+            "no held-out episode of {held:?} has more than {longest} steps, so no {longest}-step window can be scored"
+        );
+    }
     let mut rows: Vec<ErrorRow> = Vec::new();
     for (name, m) in &models {
         rows.push(open_loop_errors(name, m, &ds, &held, &horizons, &params));

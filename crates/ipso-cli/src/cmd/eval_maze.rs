@@ -3,8 +3,8 @@
 
 use super::methods::{MethodArgs, MethodSettings, Task};
 use super::run_dir::{
-    Resumed, check_same_settings, load_eval_policy, policy_weights_fingerprint, resume_run,
-    write_summaries,
+    Resumed, check_outputs, check_same_settings, load_eval_policy, policy_fingerprint, resume_run,
+    spec_label, write_summaries,
 };
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -139,8 +139,17 @@ pub fn run(a: EvalMazeArgs) -> Result<()> {
     Ok(())
 }
 
-/// Run (or resume) the evaluation; returns the summary written to `summary.json`.
-pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
+/// What an evaluation builds from its arguments before the first trial.
+struct Prepared {
+    placement: Option<Placement>,
+    layout: MazeLayout,
+    policy: Arc<DiffusionPolicy>,
+    settings: MethodSettings,
+}
+
+/// Read and check everything the arguments name (placement, layout, policy, settings) and
+/// build the method's controller once, so a bad one fails before any trial runs.
+fn prepare(a: &EvalMazeArgs) -> Result<Prepared> {
     let placement = match a.obstacles.as_str() {
         "none" => None,
         "policy-path" => Some(Placement::Uniform),
@@ -153,10 +162,34 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
     let policy = load_eval_policy(&a.policy, a.reference_unet, 4, "maze")?;
     let settings = a.settings.resolve(Task::Maze)?;
     controller(&a.method, &policy, &layout, &[], &settings)?;
+    Ok(Prepared {
+        placement,
+        layout,
+        policy,
+        settings,
+    })
+}
+
+/// Check the arguments as [`evaluate`] would, without running a trial (a table checks all its
+/// columns first).
+pub fn check(a: &EvalMazeArgs) -> Result<()> {
+    prepare(a).map(|_| ())
+}
+
+/// Run (or resume) the evaluation; returns the summary written to `summary.json`.
+pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
+    let Prepared {
+        placement,
+        layout,
+        policy,
+        settings,
+    } = prepare(a)?;
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "runs/eval/maze-{}-{}-s{}",
-            a.layout, a.method, a.seed
+            spec_label(&a.layout),
+            a.method,
+            a.seed
         ))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -167,13 +200,15 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             "obstacles": a.obstacles,
             "placement": format!("{placement:?}, goal kept reachable"),
             "layout": a.layout,
+            "layout_cells": layout.to_text(),
             "seed": a.seed,
             "policy": a.policy.display().to_string(),
-            "policy_weights_fnv1a": policy_weights_fingerprint(&a.policy)?,
+            "policy_fnv1a": policy_fingerprint(&a.policy)?,
             "reference_unet": a.reference_unet,
             "settings": settings,
         }),
     )?;
+    check_outputs(a.render.as_deref(), None)?;
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
     let paths_path = out.join("paths.jsonl");
@@ -225,7 +260,6 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             trace.wall_s
         );
         if let Some(dir) = &a.render {
-            std::fs::create_dir_all(dir)?;
             render_trial(
                 &layout,
                 &record,

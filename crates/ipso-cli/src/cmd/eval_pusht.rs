@@ -4,14 +4,14 @@
 
 use super::methods::{MethodArgs, MethodSettings, Task};
 use super::planning_model::PlanningModel;
+use super::pusht_methods::pusht_controller;
 use super::run_dir::{
-    Resumed, check_same_settings, file_fingerprint, load_eval_policy, policy_weights_fingerprint,
-    resume_run, write_summaries,
+    Resumed, check_outputs, check_same_settings, file_fingerprint, load_eval_policy,
+    policy_fingerprint, resume_run, spec_label, write_summaries,
 };
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_envs::pusht::Obstacle;
-use ipso_envs::pusht::keypoints::world_keypoints;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::maze::TrialTiming;
 use ipso_eval::pusht::{
@@ -21,11 +21,6 @@ use ipso_eval::pusht::{
 use ipso_eval::results::append_jsonl;
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::schedule::Sampler;
-use ipso_steer::controller::{Controller, PolicyController};
-use ipso_steer::guided::{GuidedController, TargetGuidance};
-use ipso_steer::ipso::{IpsoController, Objective, SamplePick};
-use ipso_steer::phr::PhrController;
-use ipso_steer::pusht::PushTObstacleCost;
 use rayon::prelude::*;
 use serde_json::json;
 use std::path::PathBuf;
@@ -95,70 +90,11 @@ pub struct EvalPushTArgs {
     pub sampler: Option<String>,
     /// Start the policy's samples from noise of this standard deviation instead of its own
     /// `noise_scale` (in policy.json; 1 unless written there): the sampling temperature.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub noise_scale: Option<f32>,
     /// Method settings (PushT defaults: pixel margins and speeds).
     #[command(flatten)]
     pub settings: MethodArgs,
-}
-
-/// Methods `ipso eval pusht` knows.
-pub const PUSHT_METHODS: [&str; 5] = ["policy", "planner", "ipso", "phr", "guided"];
-
-/// Build the controller of a PushT method; planners know only the obstacles.
-fn pusht_controller(
-    method: &str,
-    policy: &Arc<DiffusionPolicy>,
-    (model, checkers): (&PlanningModel, &[PlanningModel]),
-    obstacles: &[Obstacle],
-    s: &MethodSettings,
-) -> Result<Box<dyn Controller>> {
-    let params = PushTParams::default();
-    let cost = PushTObstacleCost {
-        dynamics: model.clone(),
-        obstacles: obstacles
-            .iter()
-            .map(|o| Obstacle {
-                radius: o.radius + s.safety,
-                ..*o
-            })
-            .collect(),
-        agent_radius: params.agent_radius,
-        margin: s.margin,
-        goal: Some(world_keypoints(&params.goal())),
-        // Only the finish pick reads it: no coverage test on every CEM sample otherwise.
-        finish: (s.ipso.sample_pick == SamplePick::Finish)
-            .then(|| (params.goal(), params.success_threshold)),
-        swept: s.swept_agent,
-        block_safety: s.block_safety,
-        checkers: checkers.to_vec(),
-    };
-    let ipso = |objective| -> Result<Box<dyn Controller>> {
-        let c = IpsoController::new(policy.clone(), cost.clone(), s.ipso.clone(), objective);
-        Ok(Box::new(c.map_err(anyhow::Error::msg)?))
-    };
-    Ok(match method {
-        "policy" => Box::new(PolicyController::new(policy.clone())),
-        "planner" => ipso(Objective::PlannerOnly)?,
-        "ipso" => ipso(Objective::Ipso)?,
-        "phr" => Box::new(PhrController::new(
-            policy.clone(),
-            cost.clone(),
-            s.phr_samples,
-        )),
-        "guided" => Box::new(GuidedController::new(
-            policy.clone(),
-            TargetGuidance {
-                obstacles: obstacles.to_vec(),
-                agent_radius: params.agent_radius,
-            },
-            s.guided.clone(),
-        )),
-        other => bail!(
-            "unknown PushT method `{other}` (available: {})",
-            PUSHT_METHODS.join(", ")
-        ),
-    })
 }
 
 /// Run the evaluation and print its summary.
@@ -168,8 +104,22 @@ pub fn run(a: EvalPushTArgs) -> Result<()> {
     Ok(())
 }
 
-/// Run (or resume) the evaluation; returns the summary written to `summary.json`.
-pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
+/// What an evaluation builds from its arguments before the first trial.
+struct Prepared {
+    seeds: EnvSeeds,
+    sampler: Option<ObstacleSampler>,
+    policy: Arc<DiffusionPolicy>,
+    settings: MethodSettings,
+    model: PlanningModel,
+    model_file: Option<PathBuf>,
+    checkers: Vec<PlanningModel>,
+    checker_files: Vec<Option<String>>,
+}
+
+/// Read and check everything the arguments name (reset seeds, obstacles, policy and its
+/// sampling overrides, settings, planning models) and build the method's controller once, so
+/// a bad one fails before any trial runs.
+fn prepare(a: &EvalPushTArgs) -> Result<Prepared> {
     let seeds = match a.env_seeds.as_str() {
         "random" => EnvSeeds::Random,
         "reference" => EnvSeeds::Reference,
@@ -203,6 +153,13 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     if let Some(chosen) = sampler_choice {
         policy = Arc::new((*policy).clone().with_sampler(chosen));
     }
+    let sampler_in_use = policy.meta.schedule.sampler;
+    if a.ddim_steps.is_some() && !sampler_in_use.is_ddim() {
+        bail!(
+            "--ddim-steps sets the DDIM sampler's steps, but the policy samples with {}, which runs every step of the schedule",
+            sampler_in_use.name()
+        );
+    }
     if let Some(scale) = a.noise_scale {
         policy = Arc::new((*policy).clone().with_noise_scale(scale)?);
     }
@@ -215,12 +172,46 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         checkers.push(m);
         checker_files.push(file.as_deref().map(file_fingerprint).transpose()?);
     }
+    pusht_controller(&a.method, &policy, (&model, &checkers), &[], &settings)?;
+    Ok(Prepared {
+        seeds,
+        sampler,
+        policy,
+        settings,
+        model,
+        model_file,
+        checkers,
+        checker_files,
+    })
+}
+
+/// Check the arguments as [`evaluate`] would, without running a trial (the table checks all
+/// its columns first).
+pub fn check(a: &EvalPushTArgs) -> Result<()> {
+    prepare(a).map(|_| ())
+}
+
+/// Run (or resume) the evaluation; returns the summary written to `summary.json`.
+pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
+    let Prepared {
+        seeds,
+        sampler,
+        policy,
+        settings,
+        model,
+        model_file,
+        checkers,
+        checker_files,
+    } = prepare(a)?;
     let models = (&model, checkers.as_slice());
-    pusht_controller(&a.method, &policy, models, &[], &settings)?;
     let out = a.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "runs/eval/pusht-{}-{}-{}-{}-s{}",
-            a.method, a.model, a.obstacles, a.env_seeds, a.seed
+            a.method,
+            spec_label(&a.model),
+            a.obstacles,
+            a.env_seeds,
+            a.seed
         ))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -231,7 +222,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "env_seeds": a.env_seeds,
         "seed": a.seed,
         "policy": a.policy.display().to_string(),
-        "policy_weights_fnv1a": policy_weights_fingerprint(&a.policy)?,
+        "policy_fnv1a": policy_fingerprint(&a.policy)?,
         "model": a.model,
         "model_weights_fnv1a": model_file.as_deref().map(file_fingerprint).transpose()?,
         "reference_unet": a.reference_unet,
@@ -253,6 +244,10 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         identity["policy_noise_scale"] = json!(noise_scale);
     }
     check_same_settings(&out, &identity)?;
+    check_outputs(
+        a.render.as_deref(),
+        a.episodes.as_deref().map(|f| ("--episodes", f)),
+    )?;
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
     let Resumed {

@@ -126,14 +126,14 @@ pub struct MethodArgs {
     #[arg(long)]
     pub methods: Option<PathBuf>,
     /// Override IPSO's noise level t̂ of the alignment cost (fraction of the training steps).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub t_hat: Option<f64>,
     /// Override IPSO's weight of the alignment cost.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub w_align: Option<f64>,
     /// Override IPSO's `w_goal` (weight of the predicted distance from the task's goal; PushT
     /// only; 0: off).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub w_goal: Option<f64>,
     /// Turn on `swept_agent` (PushT: G checks the agent along its path between predicted
     /// steps).
@@ -144,10 +144,10 @@ pub struct MethodArgs {
     #[arg(long, value_parser = parse_sample_pick)]
     pub sample_pick: Option<SamplePick>,
     /// Override IPSO's `project_level` (proposals pulled towards the policy; 0: off).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub project_level: Option<f64>,
     /// Override IPSO's `project_plan_level` (the plan pulled towards the policy; 0: off).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub project_plan_level: Option<f64>,
     /// Override IPSO's `redirected_samples` (policy samples asked for other goals join the
     /// proposals; 0: off).
@@ -166,7 +166,7 @@ pub struct MethodArgs {
     #[arg(long)]
     pub policy_variants: Option<usize>,
     /// Override IPSO's `variant_std` (per-step spread of those copies, raw units).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub variant_std: Option<f64>,
     /// Override IPSO's `policy_samples` (policy draws per replan: checked, picked from and
     /// proposed to CEM).

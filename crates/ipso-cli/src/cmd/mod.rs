@@ -12,6 +12,7 @@ pub mod eval_maze;
 pub mod eval_pusht;
 pub mod methods;
 pub mod planning_model;
+pub mod pusht_methods;
 pub mod replay;
 pub mod run_dir;
 pub mod table;

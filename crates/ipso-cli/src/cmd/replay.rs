@@ -39,7 +39,7 @@ pub struct ReplayPushtArgs {
     #[arg(long)]
     pub data: Option<PathBuf>,
     /// Replay only the first N episodes.
-    #[arg(long)]
+    #[arg(long, value_parser = super::at_least_one)]
     pub limit: Option<usize>,
     /// Where to write the per-episode results and the summary (JSON).
     #[arg(long, default_value = "runs/replay_pusht.json")]
@@ -184,14 +184,26 @@ fn run_fixture(a: ReplayFixtureArgs) -> Result<()> {
         let states = case["states"].as_array().context("case without states")?;
         let actions = case["actions"].as_array().context("case without actions")?;
         for (act, st) in actions.iter().zip(states) {
-            let act = nums(act)?;
-            let want = nums(st)?;
+            let (act, want) = (nums(act)?, nums(st)?);
+            if act.len() != 2 || want.len() < 5 {
+                bail!(
+                    "case of seed {seed}: an action needs 2 numbers and a state 5 (agent x, y, block x, y, angle), got {} and {}",
+                    act.len(),
+                    want.len()
+                );
+            }
             let s = env.try_step([act[0], act[1]])?.obs.state;
             max_pos = max_pos.max(((s[2] - want[2]).powi(2) + (s[3] - want[3]).powi(2)).sqrt());
             max_ang = max_ang.max(angle_error(s[4], want[4]));
         }
         within += usize::from(max_pos <= 2.0);
         let last = nums(states.last().context("empty states")?)?;
+        if last.len() < 5 {
+            bail!(
+                "case of seed {seed}: a state needs 5 numbers, got {}",
+                last.len()
+            );
+        }
         let scene = Scene {
             params: &params,
             agent: [last[0], last[1]],
@@ -207,7 +219,11 @@ fn run_fixture(a: ReplayFixtureArgs) -> Result<()> {
             .to_rgb8()
             .into_raw();
         if png.len() != ours.len() {
-            bail!("{} is not {0}x{0} RGB", params.image_size);
+            bail!(
+                "{} is not a {1}x{1} RGB picture",
+                png_path.display(),
+                params.image_size
+            );
         }
         let mae = ours
             .iter()

@@ -1,6 +1,6 @@
 //! What every evaluation and table shares: loading the policy, the output directory
 //! (`methods.json` recording what made the results, so a resumed run never mixes settings or
-//! policies; the weight fingerprint; resuming results and timings; `summary.json` and
+//! policies; the policy fingerprint; resuming results and timings; `summary.json` and
 //! `timing.json`) and the markdown/JSON table files.
 
 use anyhow::{Context, Result, bail};
@@ -94,13 +94,53 @@ fn files_fingerprint(files: &[std::path::PathBuf]) -> Result<String> {
     Ok(format!("{hash:016x}"))
 }
 
-/// Fingerprint of a policy directory's weights: of `model.safetensors` (as
-/// [`file_fingerprint`]), or, for sharded weights, of the index and then its shards in name
-/// order ([`ipso_policy::weights::weight_files`]).
-pub fn policy_weights_fingerprint(dir: &Path) -> Result<String> {
-    let files = ipso_policy::weights::weight_files(dir)
-        .with_context(|| format!("cannot read the policy weights of {}", dir.display()))?;
+/// Fingerprint of a policy directory: of its `policy.json` (action steps, sampler, normalisers…)
+/// and then its weights, `model.safetensors` or, for sharded weights, the index and its shards
+/// in name order ([`ipso_policy::weights::weight_files`]).
+pub fn policy_fingerprint(dir: &Path) -> Result<String> {
+    let mut files = vec![dir.join("policy.json")];
+    files.extend(
+        ipso_policy::weights::weight_files(dir)
+            .with_context(|| format!("cannot read the policy weights of {}", dir.display()))?,
+    );
     files_fingerprint(&files)
+}
+
+/// A name for `spec` (a layout or model name, or a path to one) that fits in a directory name:
+/// the spec itself, or for a path its last component without extension.
+pub fn spec_label(spec: &str) -> String {
+    let path = Path::new(spec);
+    if path.components().count() <= 1 {
+        return spec.to_string();
+    }
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| spec.replace(['/', '\\'], "_"))
+}
+
+/// Make sure the optional output folder (`--render`) and append-only file (`--episodes`) can
+/// be written before the first trial runs, naming the flag and the path when they cannot.
+pub fn check_outputs(render_dir: Option<&Path>, append_file: Option<(&str, &Path)>) -> Result<()> {
+    if let Some(dir) = render_dir {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("--render: cannot create the folder {}", dir.display()))?;
+    }
+    if let Some((flag, file)) = append_file {
+        if file.is_dir() {
+            bail!("{flag}: {} is a folder, not a file", file.display());
+        }
+        if let Some(parent) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).with_context(|| {
+                format!("{flag}: cannot create the folder {}", parent.display())
+            })?;
+        }
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(file)
+            .with_context(|| format!("{flag}: cannot write {}", file.display()))?;
+    }
+    Ok(())
 }
 
 /// Record `identity` (method, seed, settings, fingerprints…) in `out/methods.json`; when the
@@ -114,19 +154,43 @@ pub fn check_same_settings(out: &Path, identity: &serde_json::Value) -> Result<(
             out.display()
         );
     }
-    if let Ok(text) = std::fs::read_to_string(&path) {
+    // Without results there is nothing to mix up: the new identity replaces the old one.
+    if let (true, Ok(text)) = (has_results, std::fs::read_to_string(&path)) {
         let before: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("{} is not valid JSON", path.display()))?;
         if &before != identity {
             bail!(
-                "{} holds results made with other settings ({}); use another --out or delete it",
+                "{} holds results made with other settings (differing in {} of {}); use another --out or delete it",
                 out.display(),
+                differing_keys(&before, identity).join(", "),
                 path.display()
             );
         }
     }
     std::fs::write(&path, serde_json::to_string_pretty(identity)?)
         .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The top-level keys whose values differ between two identities (present in one only
+/// included), sorted.
+fn differing_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
+    let (empty_a, empty_b) = (serde_json::Map::new(), serde_json::Map::new());
+    let (ma, mb) = (
+        a.as_object().unwrap_or(&empty_a),
+        b.as_object().unwrap_or(&empty_b),
+    );
+    let mut keys: Vec<String> = ma
+        .keys()
+        .chain(mb.keys())
+        .filter(|k| ma.get(*k) != mb.get(*k))
+        .cloned()
+        .collect();
+    keys.sort();
+    keys.dedup();
+    if keys.is_empty() {
+        keys.push("the whole record".to_string());
+    }
+    keys
 }
 
 /// Write `text` to `out/name`, naming the file when that fails.
@@ -198,7 +262,7 @@ mod tests {
     }
 
     #[test]
-    fn weights_fingerprints_follow_every_shard() {
+    fn policy_fingerprints_follow_the_meta_and_every_shard() {
         use ipso_policy::unet::NamedTensor;
         use ipso_policy::weights::write_weights;
         let dir = std::env::temp_dir().join(format!("ipso-fp-{}", std::process::id()));
@@ -207,19 +271,51 @@ mod tests {
             shape: vec![8],
             data: vec![v; 8],
         };
-        // One file: the fingerprint is that file's.
+        // One weight file: the fingerprint is that of policy.json and the weights end to end.
         write_weights(&dir, &[t("a", 1.0), t("b", 2.0)], 1000).unwrap();
-        let single = policy_weights_fingerprint(&dir).unwrap();
-        assert_eq!(
-            single,
-            file_fingerprint(&dir.join("model.safetensors")).unwrap()
-        );
+        std::fs::write(dir.join("policy.json"), "{\"action_steps\": 8}").unwrap();
+        let single = policy_fingerprint(&dir).unwrap();
+        let mut joined = std::fs::read(dir.join("policy.json")).unwrap();
+        joined.extend(std::fs::read(dir.join("model.safetensors")).unwrap());
+        let joined_file = dir.join("joined.bin");
+        std::fs::write(&joined_file, joined).unwrap();
+        assert_eq!(single, file_fingerprint(&joined_file).unwrap());
+        // Another policy.json (fewer executed steps), same weights: another fingerprint.
+        std::fs::write(dir.join("policy.json"), "{\"action_steps\": 2}").unwrap();
+        assert_ne!(policy_fingerprint(&dir).unwrap(), single);
+        std::fs::write(dir.join("policy.json"), "{\"action_steps\": 8}").unwrap();
         // Two shards of 32 bytes: the fingerprint changes with the second one's values.
         write_weights(&dir, &[t("a", 1.0), t("b", 2.0)], 40).unwrap();
-        let sharded = policy_weights_fingerprint(&dir).unwrap();
+        let sharded = policy_fingerprint(&dir).unwrap();
         write_weights(&dir, &[t("a", 1.0), t("b", 3.0)], 40).unwrap();
-        let changed = policy_weights_fingerprint(&dir).unwrap();
+        let changed = policy_fingerprint(&dir).unwrap();
         assert!(sharded != single && sharded != changed);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn spec_labels_of_paths_are_one_directory_name() {
+        assert_eq!(spec_label("large"), "large");
+        assert_eq!(spec_label("/tmp/rv/lay.txt"), "lay");
+        assert_eq!(spec_label("models/pusht_dynamics/own_data"), "own_data");
+        assert_eq!(spec_label("models/pusht_dynamics/own_data/"), "own_data");
+    }
+
+    #[test]
+    fn a_directory_without_results_takes_new_settings_and_one_with_results_names_the_change() {
+        let out = std::env::temp_dir().join(format!("ipso-same-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        std::fs::create_dir_all(&out).unwrap();
+        let first = serde_json::json!({"method": "ipso", "seed": 0});
+        let second = serde_json::json!({"method": "phr", "seed": 0});
+        check_same_settings(&out, &first).unwrap();
+        // An empty results file (a run stopped before its first trial) holds nothing to mix.
+        std::fs::write(out.join("results.jsonl"), "").unwrap();
+        check_same_settings(&out, &second).unwrap();
+        std::fs::write(out.join("results.jsonl"), "{}\n").unwrap();
+        check_same_settings(&out, &second).unwrap();
+        let e = check_same_settings(&out, &first).unwrap_err().to_string();
+        assert!(e.contains("differing in method of"), "{e}");
+        std::fs::remove_dir_all(&out).unwrap();
     }
 }

@@ -6,9 +6,9 @@
 //! redirected target followed for a few replans (`commit_replans`), once at the policy's pace
 //! and once replanning every 2 steps (`action_steps`). Each column resumes independently.
 
-use super::eval_maze::{EvalMazeArgs, evaluate};
+use super::eval_maze::{EvalMazeArgs, check, evaluate};
 use super::methods::MethodArgs;
-use super::run_dir::{markdown_table, write_table};
+use super::run_dir::{markdown_table, spec_label, write_table};
 use anyhow::{Context, Result};
 use clap::Args;
 use ipso_envs::maze::{MazeLayout, save_image_png};
@@ -190,33 +190,43 @@ impl Column {
 
 /// Build the table.
 pub fn run(a: TableMazeArgs) -> Result<()> {
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/table/maze-{}-s{}", a.layout, a.seed)));
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "runs/table/maze-{}-s{}",
+            spec_label(&a.layout),
+            a.seed
+        ))
+    });
     if !a.obstacles.starts_with("policy-path") {
         anyhow::bail!(
             "--obstacles `{}` is not a placement (use `policy-path` or `policy-path-nearest`)",
             a.obstacles
         );
     }
-    let mut cells = Vec::new();
-    for column in &ROWS {
-        let obstacles = column.obstacles(&a.obstacles);
+    let column_args = |column: &Column| {
         let dir = column.dir(&a.obstacles);
-        eprintln!("== {}", column.name);
-        let summary = evaluate(&EvalMazeArgs {
+        EvalMazeArgs {
             policy: a.policy.clone(),
             method: column.method.to_string(),
             trials: a.trials,
             seed: a.seed,
             layout: a.layout.clone(),
-            obstacles: obstacles.to_string(),
+            obstacles: column.obstacles(&a.obstacles).to_string(),
             render: a.render.as_ref().map(|d| d.join(&dir)),
             out: Some(out.join(&dir)),
             reference_unet: false,
             settings: column.variant.settings(&a.settings),
-        })?;
+        }
+    };
+    // Every column's settings are checked before the first column runs.
+    for column in &ROWS {
+        check(&column_args(column)).with_context(|| format!("column {}", column.name))?;
+    }
+    let mut cells = Vec::new();
+    for column in &ROWS {
+        let obstacles = column.obstacles(&a.obstacles);
+        eprintln!("== {}", column.name);
+        let summary = evaluate(&column_args(column))?;
         cells.push(json!({
             "column": column.name,
             "method": column.method,

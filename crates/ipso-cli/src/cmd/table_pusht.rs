@@ -6,10 +6,10 @@
 //! policy draws per replan), on the same seeded trials, as markdown and JSON with the
 //! reference paper's numbers beside ours. Each column resumes independently.
 
-use super::eval_pusht::{EvalPushTArgs, evaluate};
+use super::eval_pusht::{EvalPushTArgs, check, evaluate};
 use super::methods::MethodArgs;
 use super::run_dir::{markdown_table, write_table};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use ipso_eval::maze::{TimingSummary, TrialTiming};
 use ipso_eval::results::read_jsonl;
@@ -223,31 +223,38 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
     let mut cells = Vec::new();
     let mut total = 0.0;
     let mut timing = serde_json::Map::new();
-    for c in &COLUMNS {
-        let (column, method, model, obstacles) = (c.name, c.method, c.model, c.obstacles);
-        eprintln!("== {column}");
+    let column_args = |c: &Column| {
         let name = c.dir();
-        let dir = out.join(&name);
-        let summary = evaluate(&EvalPushTArgs {
+        EvalPushTArgs {
             policy: a.policy.clone(),
-            method: method.to_string(),
-            model: model.to_string(),
+            method: c.method.to_string(),
+            model: c.model.to_string(),
             check_models: c.check_models.iter().map(|m| m.to_string()).collect(),
             trials: a.trials,
             seed: a.seed,
             env_seeds: "random".to_string(),
-            obstacles: obstacles.to_string(),
+            obstacles: c.obstacles.to_string(),
             jobs: a.jobs,
             render: a.render.as_ref().map(|d| d.join(&name)),
             render_count: 3,
             episodes: None,
-            out: Some(dir.clone()),
+            out: Some(out.join(&name)),
             reference_unet: false,
             ddim_steps: None,
             sampler: None,
             noise_scale: None,
             settings: column_settings(&a.settings, c.extras),
-        })?;
+        }
+    };
+    // Every column's settings and models are checked before the first column runs.
+    for c in &COLUMNS {
+        check(&column_args(c)).with_context(|| format!("column {}", c.name))?;
+    }
+    for c in &COLUMNS {
+        let (column, method, model, obstacles) = (c.name, c.method, c.model, c.obstacles);
+        eprintln!("== {column}");
+        let dir = out.join(c.dir());
+        let summary = evaluate(&column_args(c))?;
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
         total += t.total_s;
         timing.insert(column.to_string(), serde_json::to_value(&t)?);

@@ -133,6 +133,15 @@ pub fn load(dir: &Path) -> Result<LearnedDynamics, ModelIoError> {
             format!("sizes {s:?}: need {in_dim} inputs, {OBS_DIM} outputs, no empty layer"),
         ));
     }
+    if !(0.0..1.0).contains(&config.holdout_fraction) {
+        return Err(invalid(
+            &cpath,
+            format!(
+                "holdout_fraction {} must be in [0, 1) (the held-out episodes the model is scored on)",
+                config.holdout_fraction
+            ),
+        ));
+    }
     let npath = dir.join("normalizer.json");
     let norms: Normalizers = serde_json::from_slice(&read(&npath)?)
         .map_err(|e| invalid(&npath, format!("not a normaliser file: {e}")))?;
@@ -273,6 +282,13 @@ mod tests {
             e.contains("layer0.weight") && e.contains("expected F32 [42, 9]"),
             "{e}"
         );
+
+        // A hold-out fraction that would score the model on its training episodes.
+        let mut all = m.clone();
+        all.config.holdout_fraction = 2.0;
+        save(&all, &d).unwrap();
+        let e = load(&d).unwrap_err().to_string();
+        assert!(e.contains("holdout_fraction"), "{e}");
 
         // Missing normaliser file.
         save(&m, &d).unwrap();

@@ -193,10 +193,7 @@ impl TrainConfig {
                 self.obs_noise
             ));
         }
-        if !(self.optim.lr > 0.0 && self.optim.lr.is_finite()) {
-            return Err(format!("lr must be positive, got {}", self.optim.lr));
-        }
-        Ok(())
+        self.optim.validate()
     }
 }
 

@@ -42,6 +42,54 @@ impl Default for OptimConfig {
 }
 
 impl OptimConfig {
+    /// Check every setting; the message names the bad one (`optim.…`).
+    pub fn validate(&self) -> Result<(), String> {
+        let finite = |v: f64| v.is_finite();
+        let checks = [
+            (
+                finite(self.lr) && self.lr > 0.0,
+                "optim.lr",
+                "must be positive",
+            ),
+            (
+                finite(self.beta1) && (0.0..1.0).contains(&self.beta1),
+                "optim.beta1",
+                "must be in [0, 1)",
+            ),
+            (
+                finite(self.beta2) && (0.0..1.0).contains(&self.beta2),
+                "optim.beta2",
+                "must be in [0, 1)",
+            ),
+            (
+                finite(self.eps) && self.eps > 0.0,
+                "optim.eps",
+                "must be positive",
+            ),
+            (
+                finite(self.weight_decay)
+                    && self.weight_decay >= 0.0
+                    && self.lr * self.weight_decay < 1.0,
+                "optim.weight_decay",
+                "must be >= 0 with lr · weight_decay < 1 (the per-step shrink factor stays positive)",
+            ),
+            (
+                finite(self.ema_power) && self.ema_power > 0.0,
+                "optim.ema_power",
+                "must be positive",
+            ),
+            (
+                finite(self.ema_max) && (0.0..=1.0).contains(&self.ema_max),
+                "optim.ema_max",
+                "must be in [0, 1]",
+            ),
+        ];
+        match checks.iter().find(|c| !c.0) {
+            Some((_, name, rule)) => Err(format!("{name} {rule}")),
+            None => Ok(()),
+        }
+    }
+
     /// Learning rate after `step` completed steps of `total`: linear warm-up from 0, then a
     /// half cosine down to 0 (as diffusers' cosine schedule with warm-up).
     pub fn lr_at(&self, step: usize, total: usize) -> f64 {
@@ -186,6 +234,49 @@ fn blend(ema: &mut [f32], param: &[f32], d: f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn settings_out_of_range_are_refused_by_name() {
+        assert!(OptimConfig::default().validate().is_ok());
+        let bad = |c: OptimConfig, name: &str| {
+            let e = c.validate().unwrap_err();
+            assert!(e.contains(name), "{e}");
+        };
+        let d = OptimConfig::default;
+        bad(OptimConfig { lr: 0.0, ..d() }, "optim.lr");
+        bad(OptimConfig { beta1: 1.0, ..d() }, "optim.beta1");
+        bad(OptimConfig { beta2: -0.1, ..d() }, "optim.beta2");
+        bad(OptimConfig { eps: 0.0, ..d() }, "optim.eps");
+        bad(
+            OptimConfig {
+                weight_decay: f64::NAN,
+                ..d()
+            },
+            "optim.weight_decay",
+        );
+        bad(
+            OptimConfig {
+                lr: 0.5,
+                weight_decay: 2.0,
+                ..d()
+            },
+            "optim.weight_decay",
+        );
+        bad(
+            OptimConfig {
+                ema_power: 0.0,
+                ..d()
+            },
+            "optim.ema_power",
+        );
+        bad(
+            OptimConfig {
+                ema_max: 1.5,
+                ..d()
+            },
+            "optim.ema_max",
+        );
+    }
 
     #[test]
     fn lr_warms_up_then_decays_to_zero() {

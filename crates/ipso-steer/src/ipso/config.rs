@@ -249,6 +249,11 @@ impl IpsoConfig {
             "must be finite and >= 0",
         )?;
         check(
+            self.policy_samples >= 1,
+            "ipso.policy_samples",
+            "must be >= 1 (the sample that is checked and executed is one of them)",
+        )?;
+        check(
             self.proposals >= 1,
             "ipso.proposals",
             "must be >= 1 (the planner baseline starts from the radial proposals alone)",
@@ -291,5 +296,21 @@ impl IpsoConfig {
         )?;
         self.alignment.validate()?;
         self.cem.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zero_policy_samples_are_refused_by_name() {
+        let zero = IpsoConfig {
+            policy_samples: 0,
+            ..IpsoConfig::default()
+        };
+        assert!(zero.validate().unwrap_err().contains("ipso.policy_samples"));
+        assert!(IpsoConfig::default().validate().is_ok());
+        assert!(IpsoConfig::pusht().validate().is_ok());
     }
 }

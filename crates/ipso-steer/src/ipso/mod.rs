@@ -164,7 +164,7 @@ impl<C: TaskCost> IpsoController<C> {
         let n = if pick == SamplePick::First || pick.uses_goal() {
             1
         } else {
-            self.cfg.policy_samples.max(1)
+            self.cfg.policy_samples
         };
         let seqs = p.sample(&obs, n, ctx.rng)?;
         let mut seq = self
@@ -330,7 +330,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         if let Some(d) = self.follow_committed(&mut ctx)? {
             return Ok(d);
         }
-        let n = self.cfg.policy_samples.max(1);
+        let n = self.cfg.policy_samples;
         let lazy = self.cfg.lazy_draws && n > 1;
         let mut seqs = p.sample(ctx.obs_history, if lazy { 1 } else { n }, ctx.rng)?;
         let first = self
