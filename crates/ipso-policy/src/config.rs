@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 /// Shape of the conditional 1-D U-Net (see `shared/spec/diffusion-policy.md`).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct UnetConfig {
     /// Action width A (channels of the denoised sequence).
     pub action_dim: usize,

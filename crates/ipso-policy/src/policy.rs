@@ -24,8 +24,10 @@ pub const META_FILE: &str = "policy.json";
 /// File name of the (EMA) weights inside a policy directory (sharded past 20 MB).
 pub use crate::weights::WEIGHTS_FILE;
 
-/// Everything about a policy but its weights.
+/// Everything about a policy but its weights (a misplaced or misspelled key is refused, not
+/// ignored).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PolicyMeta {
     /// Network shape.
     pub unet: UnetConfig,

@@ -270,3 +270,19 @@ fn a_clip_range_that_is_not_positive_is_refused_when_clipping() {
     };
     assert!(NoiseSchedule::new(unclipped).is_ok());
 }
+
+#[test]
+fn a_misplaced_key_in_policy_json_is_named() {
+    let policy = lerobot_style_policy();
+    let dir = scratch("misplaced");
+    policy.save(&dir).unwrap();
+    assert!(DiffusionPolicy::load(&dir).is_ok());
+    // `sampler` belongs under `schedule`; at the top it would be silently ignored.
+    let path = dir.join("policy.json");
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    meta["sampler"] = serde_json::json!("ddpm");
+    std::fs::write(&path, meta.to_string()).unwrap();
+    let e = DiffusionPolicy::load(&dir).unwrap_err().to_string();
+    assert!(e.contains("sampler"), "{e}");
+}
