@@ -36,7 +36,7 @@ pub struct TableMazeArgs {
     /// Output directory (per-method results, table.md, table.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Write per-trial pictures under DIR/<method>-<obstacles>/ and Figure-1-style
+    /// Write per-trial pictures under DIR/METHOD-OBSTACLES/ and Figure-1-style
     /// pictures (policy | planner | IPSO, left to right) under DIR/figure1/.
     #[arg(long)]
     pub render: Option<PathBuf>,

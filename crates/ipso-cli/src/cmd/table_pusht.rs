@@ -35,7 +35,7 @@ pub struct TablePushTArgs {
     /// Output directory (per-column results, table.md, table.json, timing.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Write GIFs of the first trials of every column under DIR/<column>/.
+    /// Write GIFs of the first trials of every column under DIR/COLUMN/.
     #[arg(long)]
     pub render: Option<PathBuf>,
     /// Method settings.

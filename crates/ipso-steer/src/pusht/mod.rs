@@ -230,7 +230,8 @@ impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost
         self.goal.is_some()
     }
 
-    /// See [`redirect::redirected_histories`].
+    /// Every keypoint and the agent shifted by one offset per history, at the given distances
+    /// in directions spread over the circle (the `redirect` module).
     fn redirected_observations(
         &self,
         obs_history: &[f32],
