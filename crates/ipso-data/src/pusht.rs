@@ -160,13 +160,14 @@ impl PushTDataset {
                 episode_ends.last()
             )));
         }
-        for (array, data, width) in [
-            ("data/state", &state.data, 5),
-            ("data/action", &action.data, 2),
-            ("data/keypoint", &keypoint.data, 18),
+        for (array, data) in [
+            ("data/state", &state.data),
+            ("data/action", &action.data),
+            ("data/keypoint", &keypoint.data),
         ] {
             if let Some(k) = data.iter().position(|v| !v.is_finite()) {
-                let step = k / width;
+                // Each array holds n rows (checked above), so n > 0 here.
+                let step = k / (data.len() / n);
                 return Err(PushTDataError::NotFinite {
                     store: store.to_path_buf(),
                     array,

@@ -216,7 +216,7 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
     let cfg: UnetConfig =
         toml::from_str(&text).with_context(|| format!("invalid config {}", a.config.display()))?;
     cfg.validate().map_err(anyhow::Error::msg)?;
-    super::run_dir::check_outputs(None, Some(("--out", &a.out)))?;
+    super::run_dir::check_writable_file("--out", &a.out)?;
     let policy = policy_for(&cfg)?;
     let params: usize = param_values(&policy.unet).iter().map(Vec::len).sum();
     let threads = rayon::current_num_threads();

@@ -5,8 +5,7 @@ use super::run_dir::load_eval_policy;
 use anyhow::Result;
 use clap::Args;
 use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams};
-use ipso_eval::maze::{MazeRunOptions, draw_trial, run_maze_trial};
-use ipso_eval::seeds::trial_rng;
+use ipso_eval::maze::{MazeRunOptions, make_trial, run_maze_trial};
 use ipso_steer::controller::PolicyController;
 use std::path::PathBuf;
 
@@ -28,7 +27,7 @@ pub struct DemoArgs {
 pub fn run(a: DemoArgs) -> Result<()> {
     let layout = MazeLayout::large();
     let policy = load_eval_policy(&a.policy, false, 4, "maze")?;
-    let trial = draw_trial(&layout, a.trial, &mut trial_rng(0, a.trial));
+    let trial = make_trial(&layout, a.trial, 0);
     let mut env = MazeEnv::new(layout.clone(), MazeParams::default())?;
     let mut ctrl = PolicyController::new(policy.clone());
     let opts = MazeRunOptions {

@@ -3,8 +3,8 @@
 
 use super::methods::{MethodArgs, MethodSettings, Task};
 use super::run_dir::{
-    Resumed, check_outputs, check_same_settings, load_eval_policy, policy_fingerprint, resume_run,
-    spec_label, write_summaries,
+    Resumed, check_same_settings, check_writable_dir, load_eval_policy, policy_fingerprint,
+    resume_run, spec_label, write_summaries,
 };
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -208,7 +208,9 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             "settings": settings,
         }),
     )?;
-    check_outputs(a.render.as_deref(), None)?;
+    if let Some(dir) = &a.render {
+        check_writable_dir("--render", dir)?;
+    }
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
     let paths_path = out.join("paths.jsonl");

@@ -6,8 +6,8 @@ use super::methods::{MethodArgs, MethodSettings, Task};
 use super::planning_model::PlanningModel;
 use super::pusht_methods::pusht_controller;
 use super::run_dir::{
-    Resumed, check_outputs, check_same_settings, file_fingerprint, load_eval_policy,
-    policy_fingerprint, resume_run, spec_label, write_summaries,
+    Resumed, check_same_settings, check_writable_dir, check_writable_file, file_fingerprint,
+    load_eval_policy, policy_fingerprint, resume_run, spec_label, write_summaries,
 };
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -244,10 +244,12 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         identity["policy_noise_scale"] = json!(noise_scale);
     }
     check_same_settings(&out, &identity)?;
-    check_outputs(
-        a.render.as_deref(),
-        a.episodes.as_deref().map(|f| ("--episodes", f)),
-    )?;
+    if let Some(dir) = &a.render {
+        check_writable_dir("--render", dir)?;
+    }
+    if let Some(file) = &a.episodes {
+        check_writable_file("--episodes", file)?;
+    }
     let results_path = out.join("results.jsonl");
     let timing_path = out.join("timing.jsonl");
     let Resumed {

@@ -118,29 +118,29 @@ pub fn spec_label(spec: &str) -> String {
         .unwrap_or_else(|| spec.replace(['/', '\\'], "_"))
 }
 
-/// Make sure the optional output folder (`--render`) and append-only file (`--episodes`) can
-/// be written before the first trial runs, naming the flag and the path when they cannot.
-pub fn check_outputs(render_dir: Option<&Path>, append_file: Option<(&str, &Path)>) -> Result<()> {
-    if let Some(dir) = render_dir {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("--render: cannot create the folder {}", dir.display()))?;
+/// Make sure the folder `dir` given with `flag` (`--render`) exists or can be made, before the
+/// first trial runs; the message names the flag and the folder.
+pub fn check_writable_dir(flag: &str, dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{flag}: cannot create the folder {}", dir.display()))
+}
+
+/// Make sure the file `file` given with `flag` (`--episodes`, `--out`) can be written, before
+/// any work is done: not a folder, its folder made, the file opened for appending (so nothing
+/// in it is lost). The message names the flag and the path.
+pub fn check_writable_file(flag: &str, file: &Path) -> Result<()> {
+    if file.is_dir() {
+        bail!("{flag}: {} is a folder, not a file", file.display());
     }
-    if let Some((flag, file)) = append_file {
-        if file.is_dir() {
-            bail!("{flag}: {} is a folder, not a file", file.display());
-        }
-        if let Some(parent) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).with_context(|| {
-                format!("{flag}: cannot create the folder {}", parent.display())
-            })?;
-        }
-        std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(file)
-            .with_context(|| format!("{flag}: cannot write {}", file.display()))?;
+    if let Some(parent) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        check_writable_dir(flag, parent)?;
     }
-    Ok(())
+    std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(file)
+        .map(|_| ())
+        .with_context(|| format!("{flag}: cannot write {}", file.display()))
 }
 
 /// Record `identity` (method, seed, settings, fingerprints…) in `out/methods.json`; when the

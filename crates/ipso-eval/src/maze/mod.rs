@@ -13,4 +13,4 @@ pub use runner::{
     MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace, run_maze_trial,
 };
 pub use timing::{TimingSummary, median};
-pub use trials::{MazeTrial, draw_trial, make_trials};
+pub use trials::{MazeTrial, draw_trial, make_trial, make_trials};

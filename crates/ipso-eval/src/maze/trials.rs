@@ -19,8 +19,13 @@ pub struct MazeTrial {
 /// `n` trials with random distinct free start and goal cells.
 pub fn make_trials(layout: &MazeLayout, n: usize, seed: u64) -> Vec<MazeTrial> {
     (0..n)
-        .map(|index| draw_trial(layout, index, &mut trial_rng(seed, index)))
+        .map(|index| make_trial(layout, index, seed))
         .collect()
+}
+
+/// Trial `index` of seed `seed` alone, the same as `make_trials(…)[index]`.
+pub fn make_trial(layout: &MazeLayout, index: usize, seed: u64) -> MazeTrial {
+    draw_trial(layout, index, &mut trial_rng(seed, index))
 }
 
 /// Trial `index` with distinct free start and goal cells drawn from `rng`.
@@ -54,5 +59,6 @@ mod tests {
         }
         // A trial does not depend on how many trials are made.
         assert_eq!(make_trials(&layout, 5, 3)[..], a[..5]);
+        assert_eq!(make_trial(&layout, 7, 3), a[7]);
     }
 }
