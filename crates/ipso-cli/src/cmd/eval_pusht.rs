@@ -15,7 +15,7 @@ use ipso_envs::pusht::Obstacle;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::maze::TrialTiming;
 use ipso_eval::pusht::{
-    EnvSeeds, PushTRunOptions, PushTTrialRecord, make_pusht_trials, recorded_episode,
+    EnvSeeds, PushTRunOptions, PushTScore, PushTTrialRecord, make_pusht_trials, recorded_episode,
     run_pusht_trial, write_gif,
 };
 use ipso_eval::results::append_jsonl;
@@ -331,31 +331,28 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         }
     }
     done.sort_by_key(|r| r.trial);
-    let n = done.len().max(1) as f64;
-    let successes = done.iter().filter(|r| r.success).count();
-    let count = |why: &str| {
-        done.iter()
-            .filter(|r| r.reason.as_deref() == Some(why))
-            .count()
-    };
+    let score = PushTScore::of(&done, PushTParams::default().success_threshold);
     let summary = json!({
         "task": "pusht",
         "method": a.method,
         "obstacles": a.obstacles,
         "env_seeds": a.env_seeds,
         "seed": a.seed,
-        "trials": done.len(),
-        "successes": successes,
-        "failures": {"obstacle": count("obstacle"), "timeout": count("timeout")},
-        "mean_max_coverage": done.iter().map(|r| r.max_coverage).sum::<f64>() / n,
-        "mean_steps": done.iter().map(|r| r.steps as f64).sum::<f64>() / n,
+        "trials": score.trials,
+        "successes": score.successes,
+        "failures": {"obstacle": score.obstacle, "timeout": score.timeout},
+        "mean_max_coverage": score.mean_max_coverage,
+        "mean_max_reward": score.mean_max_reward,
+        "mean_steps": score.mean_steps,
         "policy": a.policy.display().to_string(),
     });
     let timing = write_summaries(&out, &summary, &timings)?;
     eprintln!(
-        "{successes}/{} successes, mean max coverage {:.3}; {:.1} s of trials; results in {}",
-        done.len(),
-        summary["mean_max_coverage"].as_f64().unwrap_or(0.0),
+        "{}/{} successes, mean max coverage {:.3} (mean max reward {:.3}); {:.1} s of trials; results in {}",
+        score.successes,
+        score.trials,
+        score.mean_max_coverage,
+        score.mean_max_reward,
         timing.total_s,
         out.display()
     );

@@ -268,6 +268,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             "trials": summary["trials"],
             "failures": summary["failures"],
             "mean_max_coverage": summary["mean_max_coverage"],
+            "mean_max_reward": summary["mean_max_reward"],
             "paper": c.paper.map_or("-".to_string(), |p| format!("{p}/60")),
         }));
     }

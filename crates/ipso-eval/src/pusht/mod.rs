@@ -1,12 +1,14 @@
 //! The PushT protocol: seeded trials (a reset seed and, optionally, an obstacle placed by the
-//! spec's sampler), the receding-horizon runner, per-trial records and GIFs.
+//! spec's sampler), the receding-horizon runner, per-trial records, their scores and GIFs.
 
 mod gif;
 mod runner;
+mod score;
 mod trials;
 
 pub use gif::write_gif;
 pub use runner::{
     PushTRunOptions, PushTTrace, PushTTrialRecord, SceneState, recorded_episode, run_pusht_trial,
 };
+pub use score::PushTScore;
 pub use trials::{EnvSeeds, PushTTrial, make_pusht_trials};
