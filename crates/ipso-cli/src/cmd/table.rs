@@ -224,13 +224,13 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
     }
     let mut cells = Vec::new();
     for column in &ROWS {
-        let obstacles = column.obstacles(&a.obstacles);
         eprintln!("== {}", column.name);
-        let summary = evaluate(&column_args(column))?;
+        let args = column_args(column);
+        let summary = evaluate(&args)?;
         cells.push(json!({
             "column": column.name,
             "method": column.method,
-            "obstacles": obstacles,
+            "obstacles": args.obstacles,
             "successes": summary["successes"],
             "trials": summary["trials"],
             "failures": summary["failures"],

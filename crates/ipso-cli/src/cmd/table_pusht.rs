@@ -253,8 +253,9 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
     for c in &COLUMNS {
         let (column, method, model, obstacles) = (c.name, c.method, c.model, c.obstacles);
         eprintln!("== {column}");
-        let dir = out.join(c.dir());
-        let summary = evaluate(&column_args(c))?;
+        let args = column_args(c);
+        let summary = evaluate(&args)?;
+        let dir = args.out.as_deref().expect("every column has its own --out");
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
         total += t.total_s;
         timing.insert(column.to_string(), serde_json::to_value(&t)?);
