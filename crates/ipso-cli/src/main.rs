@@ -20,7 +20,8 @@ enum Command {
     /// Generate demonstration datasets (maze expert) into Zarr stores.
     #[command(subcommand)]
     Collect(cmd::collect::CollectCommand),
-    /// Run one maze episode with the shipped policy and write its picture (demo.png).
+    /// Show IPSO: Policy, PHR and IPSO from one maze start whose route a new obstacle blocks
+    /// (demo.png), or Policy and IPSO on PushT (`demo pusht`, demo_pusht.gif).
     Demo(cmd::demo::DemoArgs),
     /// Evaluate a method on seeded trials.
     #[command(subcommand)]
@@ -79,5 +80,72 @@ fn run(cli: Cli) -> Result<()> {
         Command::Replay(r) => cmd::replay::run(r),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Dynamics(d) => cmd::dynamics::run(d),
+    }
+}
+
+#[cfg(test)]
+mod readme_commands {
+    use super::Cli;
+    use clap::Parser;
+
+    /// Every `ipso …` (or `cargo run … -p ipso-cli -- …`) command line in the README's and
+    /// docs' code blocks, continuation lines joined and comments cut.
+    fn commands(text: &str) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut in_code = false;
+        let mut pending = String::new();
+        for line in text.lines() {
+            if line.trim_start().starts_with("```") {
+                in_code = !in_code;
+                continue;
+            }
+            if !in_code {
+                continue;
+            }
+            let line = line.split(" #").next().unwrap_or("").trim_end();
+            if let Some(head) = line.strip_suffix('\\') {
+                pending.push_str(head);
+                pending.push(' ');
+                continue;
+            }
+            let full = format!("{pending}{line}");
+            pending.clear();
+            let full = full.trim();
+            let rest = full
+                .strip_prefix("ipso ")
+                .or_else(|| full.split_once("-p ipso-cli -- ").map(|(_, r)| r))
+                .or_else(|| (full == "cargo run --release -p ipso-cli").then_some(""));
+            if let Some(rest) = rest {
+                out.push(rest.to_string());
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn every_command_in_the_readme_and_docs_parses() {
+        let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+        let mut files = vec![
+            format!("{root}/README.md"),
+            format!("{root}/models/README.md"),
+        ];
+        for e in std::fs::read_dir(format!("{root}/docs")).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "md") {
+                files.push(p.to_string_lossy().into_owned());
+            }
+        }
+        let mut n = 0;
+        for f in &files {
+            let text = std::fs::read_to_string(f).unwrap();
+            for c in commands(&text) {
+                let args = std::iter::once("ipso").chain(c.split_whitespace());
+                if let Err(e) = Cli::try_parse_from(args) {
+                    panic!("{f}: `ipso {c}` does not parse:\n{e}");
+                }
+                n += 1;
+            }
+        }
+        assert!(n >= 10, "only {n} commands found");
     }
 }

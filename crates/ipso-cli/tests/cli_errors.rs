@@ -131,19 +131,31 @@ fn bad_method_settings_and_resuming_with_other_settings() {
         &["--method", "ipso", "--obstacles", "policy-path"],
     ]
     .concat();
-    let (code, err) = ipso(&[&ipso_base[..], &["--ipso-action-steps", "40"]].concat());
+    let (code, err) = ipso(
+        &[
+            &ipso_base[..],
+            &["--set", "ipso.extensions.action_steps=40"],
+        ]
+        .concat(),
+    );
     assert_eq!(code, 1);
     assert!(
-        err.contains("ipso.action_steps") && err.contains("1..=31"),
+        err.contains("ipso.extensions.action_steps") && err.contains("1..=31"),
         "{err}"
     );
     // The maze's cost reports no goal distance, so a goal weight would do nothing.
-    let (code, err) = ipso(&[&ipso_base[..], &["--w-goal", "0.01"]].concat());
+    let (code, err) = ipso(&[&ipso_base[..], &["--set", "ipso.extensions.w_goal=0.01"]].concat());
     assert_eq!(code, 1);
-    assert!(err.contains("ipso.w_goal"), "{err}");
-    let (code, err) = ipso(&[&ipso_base[..], &["--w-goal=-1"]].concat());
+    assert!(err.contains("ipso.extensions"), "{err}");
+    let (code, err) = ipso(&[&ipso_base[..], &["--set", "ipso.extensions.w_goal=-1"]].concat());
     assert_eq!(code, 1);
-    assert!(err.contains("ipso.w_goal") && err.contains(">= 0"), "{err}");
+    assert!(
+        err.contains("ipso.extensions.w_goal") && err.contains(">= 0"),
+        "{err}"
+    );
+    // Removed flags are usage errors.
+    let (code, _) = ipso(&[&ipso_base[..], &["--sample-pick", "medoid"]].concat());
+    assert_eq!(code, 2);
 
     let out = dir.join("run");
     let out_s = out.to_str().unwrap();
@@ -236,9 +248,9 @@ fn pusht_settings_the_policy_or_task_cannot_serve() {
         ipso(&args)
     };
     // A commitment to redirected targets without any redirected samples.
-    let (code, err) = run(&["--commit-replans", "2"]);
+    let (code, err) = run(&["--set", "ipso.extensions.commit_replans=2"]);
     assert_eq!(code, 1);
-    assert!(err.contains("ipso.commit_replans"), "{err}");
+    assert!(err.contains("ipso.extensions.commit_replans"), "{err}");
     let (code, err) = run(&["--ddim-steps", "0"]);
     assert_eq!(code, 1);
     assert!(

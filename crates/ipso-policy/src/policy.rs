@@ -181,6 +181,20 @@ impl DiffusionPolicy {
     }
 
     /// Load a policy directory (`policy.json` + `model.safetensors` or its shards).
+    ///
+    /// ```
+    /// use ipso_policy::DiffusionPolicy;
+    /// use rand::SeedableRng;
+    ///
+    /// let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/maze");
+    /// let policy = DiffusionPolicy::load(std::path::Path::new(dir))?;
+    /// // Two observation steps of (row, col, goal row, goal col), raw maze cells.
+    /// let history = [1.0f32, 1.0, 1.0, 4.0, 1.0, 1.0, 1.0, 4.0];
+    /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    /// let seqs = policy.sample(&history, 3, &mut rng)?; // 3 draws of (H, A), raw displacements
+    /// assert_eq!(seqs.len(), 3 * policy.horizon() * policy.action_dim());
+    /// # Ok::<(), ipso_policy::error::PolicyError>(())
+    /// ```
     pub fn load(dir: &Path) -> Result<Self> {
         let meta_path = dir.join(META_FILE);
         let text = std::fs::read_to_string(&meta_path).map_err(io_err(&meta_path))?;

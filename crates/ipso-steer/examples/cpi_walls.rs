@@ -4,10 +4,7 @@
 //! executed steps (AUC: the chance that a wall-free proposal scores below a walled one), and how
 //! often the lowest-scoring proposal is wall-free.
 //!
-//! With a projection level ℓ > 0 the proposals are first pulled towards the policy (noised to ℓ
-//! and denoised, as IPSO's `project_level` does).
-//!
-//! `cargo run --release -p ipso-steer --example cpi_walls -- [POLICY_DIR] [SITUATIONS] [DRAWS] [ℓ]`
+//! `cargo run --release -p ipso-steer --example cpi_walls -- [POLICY_DIR] [SITUATIONS] [DRAWS]`
 
 use ipso_envs::maze::MazeLayout;
 use ipso_envs::maze::collision::segment_hits_wall;
@@ -36,7 +33,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = args.get(1).map_or("models/maze", String::as_str);
     let situations: usize = args.get(2).map_or(Ok(40), |s| s.parse())?;
     let draws: usize = args.get(3).map_or(Ok(8), |s| s.parse())?;
-    let project: f64 = args.get(4).map_or(Ok(0.0), |s| s.parse())?;
     let p = DiffusionPolicy::load(std::path::Path::new(dir))?;
     let layout = MazeLayout::large();
     let free = layout.free_cells();
@@ -55,14 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .flat_map(|_| [pos[0] as f32, pos[1] as f32, g[0] as f32, g[1] as f32])
             .collect();
         let cond = p.normalize_obs(&obs)?;
-        let mut raw = radial_proposals(64, h, &[0.1, 0.15], 3, 0.03, &mut rng);
-        if project > 0.0 {
-            let mut flat: Vec<f32> = raw.iter().flatten().copied().collect();
-            p.normalize_actions(&mut flat);
-            let mut pulled = p.denoise_from_level(&flat, &cond, project, &mut rng);
-            p.unnormalize_actions(&mut pulled);
-            raw = pulled.chunks_exact(h * 2).map(<[f32]>::to_vec).collect();
-        }
+        let raw = radial_proposals(64, h, &[0.1, 0.15], 3, 0.03, &mut rng);
         let walled: Vec<bool> = raw
             .iter()
             .map(|s| enters_wall(&layout, s, pos, from, ta))

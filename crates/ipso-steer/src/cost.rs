@@ -43,55 +43,16 @@ pub trait TaskCost: Send + Sync {
         rng: &mut ChaCha8Rng,
     ) -> Vec<Vec<f32>>;
 
-    /// Raw observation histories like `obs_history` (To · obs_dim) that ask the policy for other
-    /// targets, `count` of them, so that its samples explore other routes (maze: the goal moved
-    /// to points at the given distances around the agent, in directions spread over the circle).
-    /// Empty (the default): the task has no target in its observation. A task that implements
-    /// it also answers true to [`TaskCost::redirects`].
-    fn redirected_observations(
-        &self,
-        obs_history: &[f32],
-        plan_state: &[f64],
-        count: usize,
-        distances: &[f64],
-        rng: &mut ChaCha8Rng,
-    ) -> Vec<f32> {
-        let _ = (obs_history, plan_state, count, distances, rng);
-        Vec::new()
-    }
-
-    /// `obs_history` asking for the same target as `redirected` (one history of
-    /// [`TaskCost::redirected_observations`], made from the history `made_from`), or None once
-    /// the agent in `plan_state` has reached that target (and always None, the default, for
-    /// tasks that do not redirect).
-    fn keep_target(
-        &self,
-        obs_history: &[f32],
-        plan_state: &[f64],
-        redirected: &[f32],
-        made_from: &[f32],
-    ) -> Option<Vec<f32>> {
-        let _ = (obs_history, plan_state, redirected, made_from);
+    /// The task's goal mover for the `redirected_samples` extension
+    /// ([`crate::extensions::redirect::Retarget`]); None (the default): the task has no goal in
+    /// its observation, and IPSO refuses the extension.
+    fn retarget(&self) -> Option<std::sync::Arc<dyn crate::extensions::redirect::Retarget>> {
         None
     }
 
-    /// Map `seq` (H, A raw), a policy sample drawn for the redirected history `redirected`,
-    /// back into the frame of the real history `obs_history` (PushT: the targets shifted back
-    /// by the shift of the observation). The default leaves it as it is: a task whose
-    /// redirection only changes the target (the maze goal) samples real actions already.
-    fn unredirect(&self, obs_history: &[f32], redirected: &[f32], seq: &mut [f32]) {
-        let _ = (obs_history, redirected, seq);
-    }
-
     /// Whether [`TaskCost::evaluate`] reports the goal distance ([`EnvCost::goal`]); false
-    /// (the default): it stays 0, and IPSO refuses `w_goal > 0`.
+    /// (the default): it stays 0, and IPSO refuses the extensions that use the goal.
     fn has_goal(&self) -> bool {
-        false
-    }
-
-    /// Whether [`TaskCost::redirected_observations`] gives anything (false, the default: the
-    /// task has no target to move, and IPSO refuses `redirected_samples > 0`).
-    fn redirects(&self) -> bool {
         false
     }
 }

@@ -6,6 +6,7 @@ pub mod alignment;
 pub mod cem;
 pub mod controller;
 pub mod cost;
+pub mod extensions;
 pub mod guided;
 pub mod ipso;
 pub mod maze;
@@ -24,21 +25,4 @@ pub(crate) fn check(ok: bool, name: &str, allowed: &str) -> Result<(), String> {
     } else {
         Err(format!("{name}: {allowed}"))
     }
-}
-
-/// True for a count option that is off (0): such options are left out of serialized settings,
-/// so records of runs made before the option existed still match.
-pub fn is_zero(n: &usize) -> bool {
-    *n == 0
-}
-
-/// True for a switch that is off, left out of serialized settings like [`is_zero`].
-pub fn is_false(b: &bool) -> bool {
-    !*b
-}
-
-/// True for a real-valued option that is off (0.0), left out of serialized settings like
-/// [`is_zero`].
-pub fn is_zero_f64(x: &f64) -> bool {
-    *x == 0.0
 }

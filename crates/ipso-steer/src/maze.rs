@@ -5,9 +5,10 @@
 //! follow. Predictions start at the agent's position with the first executed step (index
 //! To − 1 of the sequence).
 
+use crate::extensions::redirect::Retarget;
 use ipso_dynamics::DynamicsModel;
 use ipso_dynamics::maze::MazeDynamics;
-use ipso_envs::maze::ObstacleSet;
+use ipso_envs::maze::{Cell, MazeLayout, MazeParams, ObstacleSet};
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -22,7 +23,8 @@ pub struct MazeObstacleCost {
     pub agent_radius: f64,
     /// Margin of the smooth penalty (cells).
     pub margin: f64,
-    /// Size of the maze (rows, columns): redirected goals are kept inside its bounding box.
+    /// Size of the maze (rows, columns): goals moved by the `redirected_samples` extension
+    /// are kept inside its bounding box.
     /// It says nothing about the walls, which the planners do not know.
     pub extent: [f64; 2],
 }
@@ -44,6 +46,21 @@ pub struct EnvCost {
 }
 
 impl MazeObstacleCost {
+    /// The planners' cost on `layout` with the new obstacle `cells`: the task's dynamics and
+    /// agent radius ([`MazeParams`] defaults) and a margin of 0.3 cells, the evaluation's.
+    pub fn new(layout: &MazeLayout, cells: impl IntoIterator<Item = Cell>) -> Self {
+        let params = MazeParams::default();
+        Self {
+            dynamics: MazeDynamics {
+                max_step: params.max_step,
+            },
+            obstacles: ObstacleSet::from_cells(cells),
+            agent_radius: params.agent_radius,
+            margin: 0.3,
+            extent: [layout.rows() as f64, layout.cols() as f64],
+        }
+    }
+
     /// Costs of raw displacement sequences (N, H, 2), predicted from `pos` starting at step
     /// `from` of each sequence.
     pub fn evaluate(&self, pos: &[f64], raw: &[f32], horizon: usize, from: usize) -> Vec<EnvCost> {
@@ -156,30 +173,26 @@ impl crate::cost::TaskCost for MazeObstacleCost {
         )
     }
 
-    fn redirects(&self) -> bool {
-        true
+    fn retarget(&self) -> Option<std::sync::Arc<dyn Retarget>> {
+        Some(std::sync::Arc::new(MazeRetarget {
+            extent: self.extent,
+        }))
     }
+}
 
-    /// Reached: the agent within half a cell of the redirected goal.
-    fn keep_target(
-        &self,
-        obs_history: &[f32],
-        plan_state: &[f64],
-        redirected: &[f32],
-        _made_from: &[f32],
-    ) -> Option<Vec<f32>> {
-        if redirected.len() < 4 || !obs_history.len().is_multiple_of(4) {
-            return None;
-        }
-        let goal = &redirected[redirected.len() - 2..];
-        let dist = (plan_state[0] - goal[0] as f64).hypot(plan_state[1] - goal[1] as f64);
-        (dist >= 0.5).then(|| with_goal(obs_history, [goal[0], goal[1]]))
-    }
+/// The maze's goal mover for the `redirected_samples` extension: the goal, part of the maze
+/// observation, moved to points around the agent inside the maze's bounding box.
+#[derive(Debug, Clone, Copy)]
+pub struct MazeRetarget {
+    /// Size of the maze (rows, columns).
+    pub extent: [f64; 2],
+}
 
+impl Retarget for MazeRetarget {
     /// The observation is (row, col, goal row, goal col) per step: every step's goal is replaced
     /// by a point at one of `distances` (cycled) from the agent, directions spread over the
     /// circle from a random offset, clamped to the maze's bounding box.
-    fn redirected_observations(
+    fn retargeted(
         &self,
         obs_history: &[f32],
         plan_state: &[f64],
@@ -202,6 +215,21 @@ impl crate::cost::TaskCost for MazeObstacleCost {
             out.extend(with_goal(obs_history, [goal[0] as f32, goal[1] as f32]));
         }
         out
+    }
+
+    /// Reached: the agent within half a cell of the moved goal.
+    fn keep_goal(
+        &self,
+        obs_history: &[f32],
+        plan_state: &[f64],
+        moved: &[f32],
+    ) -> Option<Vec<f32>> {
+        if moved.len() < 4 || !obs_history.len().is_multiple_of(4) {
+            return None;
+        }
+        let goal = &moved[moved.len() - 2..];
+        let dist = (plan_state[0] - goal[0] as f64).hypot(plan_state[1] - goal[1] as f64);
+        (dist >= 0.5).then(|| with_goal(obs_history, [goal[0], goal[1]]))
     }
 }
 
@@ -249,12 +277,13 @@ mod tests {
     }
 
     #[test]
-    fn redirected_observations_move_only_the_goal_around_the_agent() {
-        use crate::cost::TaskCost;
-        let c = cost();
+    fn retargeted_observations_move_only_the_goal_around_the_agent() {
+        let c = MazeRetarget {
+            extent: cost().extent,
+        };
         let history = [1.0f32, 2.0, 7.0, 10.0, 1.2, 2.1, 7.0, 10.0];
         let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let obs = c.redirected_observations(&history, &[1.2, 2.1], 6, &[2.0, 4.0], &mut rng);
+        let obs = c.retargeted(&history, &[1.2, 2.1], 6, &[2.0, 4.0], &mut rng);
         assert_eq!(obs.len(), 6 * history.len());
         let mut clamped = 0;
         for (i, h) in obs.chunks_exact(history.len()).enumerate() {
@@ -276,29 +305,24 @@ mod tests {
         assert!(clamped < 6);
         // A task without targets in its observation (wrong width) gets none.
         assert!(
-            c.redirected_observations(&[1.0, 2.0, 3.0], &[1.0, 2.0], 4, &[2.0], &mut rng)
+            c.retargeted(&[1.0, 2.0, 3.0], &[1.0, 2.0], 4, &[2.0], &mut rng)
                 .is_empty()
         );
     }
 
     #[test]
-    fn a_kept_target_follows_the_agent_until_it_is_reached() {
-        use crate::cost::TaskCost;
-        let c = cost();
+    fn a_kept_goal_follows_the_agent_until_it_is_reached() {
+        let c = MazeRetarget {
+            extent: cost().extent,
+        };
         // A redirected history asking for the goal (3, 2); the agent has since moved on.
         let redirected = [1.0f32, 2.0, 3.0, 2.0, 1.2, 2.0, 3.0, 2.0];
         let now = [1.4f32, 2.0, 7.0, 10.0, 1.6, 2.0, 7.0, 10.0];
-        let kept = c.keep_target(&now, &[1.6, 2.0], &redirected, &now).unwrap();
+        let kept = c.keep_goal(&now, &[1.6, 2.0], &redirected).unwrap();
         assert_eq!(kept, [1.4, 2.0, 3.0, 2.0, 1.6, 2.0, 3.0, 2.0]);
         // Within half a cell of (3, 2): reached, nothing kept.
-        assert!(
-            c.keep_target(&now, &[2.6, 2.1], &redirected, &now)
-                .is_none()
-        );
-        assert!(
-            c.keep_target(&now, &[2.4, 2.0], &redirected, &now)
-                .is_some()
-        );
+        assert!(c.keep_goal(&now, &[2.6, 2.1], &redirected).is_none());
+        assert!(c.keep_goal(&now, &[2.4, 2.0], &redirected).is_some());
     }
 
     #[test]

@@ -1,11 +1,12 @@
-//! IPSO's goal term (`w_goal`): with a task cost that reports the distance of a sequence's
-//! predicted end from a goal, CEM's plans end nearer that goal; a cost without one refuses the
-//! weight; the planner baseline ignores it; a goal pick executes the draw ending nearest it,
-//! a finish pick the one predicted to finish soonest.
+//! IPSO's goal extensions: with a task cost that reports the distance of a sequence's
+//! predicted end from a goal, CEM's plans end nearer that goal under `w_goal`; a cost without
+//! one refuses the weight; the planner baseline ignores it; the finish pick executes the free
+//! draw predicted to finish soonest, else the one ending nearest the goal.
 
 mod common;
 
 use common::{CASES, cost, decide_at, obs, policy};
+use ipso_steer::extensions::{Extensions, PickKind};
 use ipso_steer::ipso::{IpsoConfig, IpsoController, Objective};
 use ipso_steer::maze::MazeObstacleCost;
 use ipso_steer::{EnvCost, ProposalSpec, TaskCost};
@@ -64,7 +65,10 @@ fn a_goal_weight_takes_plans_nearer_the_goal_and_the_planner_ignores_it() {
     let p = policy();
     let plain = IpsoConfig::default();
     let goal = IpsoConfig {
-        w_goal: 1.0,
+        extensions: Extensions {
+            w_goal: 1.0,
+            ..Extensions::default()
+        },
         ..plain.clone()
     };
     // Per case, a target two cells to the side of the blocked step (not where the policy goes).
@@ -119,95 +123,82 @@ fn a_goal_weight_takes_plans_nearer_the_goal_and_the_planner_ignores_it() {
     let err = IpsoController::new(p, cost(&[]), goal, Objective::Ipso)
         .map(|_| ())
         .unwrap_err();
-    assert!(err.contains("ipso.w_goal"), "{err}");
+    assert!(err.contains("ipso.extensions"), "{err}");
 }
 
 #[test]
-fn goal_picks_execute_the_hand_ranked_free_draw() {
-    use ipso_steer::ipso::SamplePick;
+fn the_finish_pick_executes_the_hand_ranked_free_draw() {
     let p = policy();
     let per = p.horizon() * p.action_dim();
-    let mut not_first = [0; 3];
-    // Decisions where the finish pick executes another draw than the goal pick.
-    let mut finish_differs = 0;
-    for (k, pick) in [SamplePick::Goal, SamplePick::GoalMargin, SamplePick::Finish]
-        .into_iter()
-        .enumerate()
-    {
-        let cfg = IpsoConfig {
-            sample_pick: pick,
+    let cfg = IpsoConfig {
+        extensions: Extensions {
+            sample_pick: PickKind::Finish,
             w_goal: 0.05,
-            ..IpsoConfig::default()
-        };
-        for (agent, g, ahead) in CASES {
-            let state = [agent[0] as f64, agent[1] as f64];
-            // A target behind the agent, away from where the policy heads.
-            let target = [2.0 * state[0] - g[0] as f64, 2.0 * state[1] - g[1] as f64];
-            let o = obs(agent, g);
-            for cells in [vec![], vec![ahead]] {
-                let c = WithGoal(cost(&cells), target, 1.5);
-                for seed in 0..3u64 {
-                    // The controller's first use of its generator is drawing the policy samples.
-                    let draws = p
-                        .sample(&o, cfg.policy_samples, &mut ChaCha8Rng::seed_from_u64(seed))
+            ..Extensions::default()
+        },
+        ..IpsoConfig::default()
+    };
+    let (mut not_first, mut not_nearest) = (0, 0);
+    for (agent, g, ahead) in CASES {
+        let state = [agent[0] as f64, agent[1] as f64];
+        // A target behind the agent, away from where the policy heads.
+        let target = [2.0 * state[0] - g[0] as f64, 2.0 * state[1] - g[1] as f64];
+        let o = obs(agent, g);
+        for cells in [vec![], vec![ahead]] {
+            let c = WithGoal(cost(&cells), target, 1.5);
+            for seed in 0..3u64 {
+                // The controller's first use of its generator is drawing the policy samples.
+                let draws = p
+                    .sample(&o, cfg.policy_samples, &mut ChaCha8Rng::seed_from_u64(seed))
+                    .unwrap();
+                // Hand-ranked: free draws first; among them those that finish, the soonest
+                // first; else the nearest the goal.
+                let env = c.evaluate(&state, &draws, p.horizon(), 1);
+                let free: Vec<usize> = (0..env.len())
+                    .filter(|&i| env[i].violations == 0.0)
+                    .collect();
+                let pool = if free.is_empty() {
+                    (0..env.len()).collect()
+                } else {
+                    free
+                };
+                let by = |key: &dyn Fn(&EnvCost) -> f64| {
+                    *pool
+                        .iter()
+                        .min_by(|&&x, &&y| key(&env[x]).total_cmp(&key(&env[y])))
+                        .unwrap()
+                };
+                let nearest = by(&|e: &EnvCost| e.goal);
+                let best = if pool.iter().any(|&i| env[i].finish.is_some()) {
+                    by(&|e: &EnvCost| e.finish.map_or(f64::INFINITY, |s| s as f64))
+                } else {
+                    nearest
+                };
+                not_first += usize::from(best != 0);
+                not_nearest += usize::from(best != nearest);
+                let mut ctrl =
+                    IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso)
                         .unwrap();
-                    // Hand-ranked: free draws first, then the goal distance (goal_margin: plus
-                    // the margin penalty, both weighted as in CEM's objective; finish: the
-                    // draws that finish come first, the soonest first).
-                    let env = c.evaluate(&state, &draws, p.horizon(), 1);
-                    let free: Vec<usize> = (0..env.len())
-                        .filter(|&i| env[i].violations == 0.0)
-                        .collect();
-                    let pool = if free.is_empty() {
-                        (0..env.len()).collect()
-                    } else {
-                        free
-                    };
-                    let by = |key: &dyn Fn(&EnvCost) -> f64| {
-                        *pool
-                            .iter()
-                            .min_by(|&&x, &&y| key(&env[x]).total_cmp(&key(&env[y])))
-                            .unwrap()
-                    };
-                    let nearest = by(&|e: &EnvCost| e.goal);
-                    let best = match pick {
-                        SamplePick::Goal => nearest,
-                        SamplePick::GoalMargin => {
-                            by(&|e: &EnvCost| cfg.w_goal * e.goal + cfg.w_margin * e.margin)
-                        }
-                        _ if pool.iter().any(|&i| env[i].finish.is_some()) => {
-                            by(&|e: &EnvCost| e.finish.map_or(f64::INFINITY, |s| s as f64))
-                        }
-                        _ => nearest,
-                    };
-                    not_first[k] += usize::from(best != 0);
-                    if pick == SamplePick::Finish {
-                        finish_differs += usize::from(best != nearest);
-                    }
-                    let mut ctrl =
-                        IpsoController::new(p.clone(), c.clone(), cfg.clone(), Objective::Ipso)
-                            .unwrap();
-                    let d = decide_at(&mut ctrl, &o, &state, &mut ChaCha8Rng::seed_from_u64(seed));
-                    if cells.is_empty() {
-                        assert!(!d.planned, "no obstacle: nothing to plan around");
-                    }
-                    // The checked draw comes first in the decision's samples, planned or not.
-                    assert_eq!(d.samples[0], draws[best * per..(best + 1) * per]);
+                let d = decide_at(&mut ctrl, &o, &state, &mut ChaCha8Rng::seed_from_u64(seed));
+                if cells.is_empty() {
+                    assert!(!d.planned, "no obstacle: nothing to plan around");
                 }
+                // The checked draw comes first in the decision's samples, planned or not.
+                assert_eq!(d.samples[0], draws[best * per..(best + 1) * per]);
             }
         }
-        // Without a goal distance the pick is refused, naming it.
-        let err = IpsoController::new(p.clone(), cost(&[]), cfg, Objective::Ipso)
-            .map(|_| ())
-            .unwrap_err();
-        assert!(err.contains("ipso.sample_pick"), "{err}");
     }
     assert!(
-        not_first.iter().all(|&n| n >= 6),
-        "the picked draw was not the first in {not_first:?} of 24 only"
+        not_first >= 6,
+        "the picked draw was not the first in {not_first} of 24 only"
     );
     assert!(
-        finish_differs >= 3,
-        "the finish pick differs from the goal pick in {finish_differs} of 24 only"
+        not_nearest >= 3,
+        "the finish pick differs from the nearest draw in {not_nearest} of 24 only"
     );
+    // Without a goal distance the pick is refused, naming the extensions.
+    let err = IpsoController::new(p.clone(), cost(&[]), cfg, Objective::Ipso)
+        .map(|_| ())
+        .unwrap_err();
+    assert!(err.contains("ipso.extensions"), "{err}");
 }

@@ -1,7 +1,7 @@
 //! The controllers' decision rules on the shipped maze policy: IPSO switches to the planner
 //! exactly when the policy's sample is predicted to hit the obstacle; PHR executes the sample of
-//! lowest predicted G; guidance moves samples away from the obstacle. The optional IPSO
-//! proposals are tested in `controllers_maze_options.rs`.
+//! lowest predicted G; guidance moves samples away from the obstacle. IPSO's maze extensions
+//! are tested in `controllers_maze_options.rs`.
 
 mod common;
 
@@ -34,15 +34,7 @@ fn ipso_switches_exactly_when_the_policy_sample_is_predicted_to_collide() {
         proposals: 16,
         ..Default::default()
     };
-    // The same rules hold with the proposals and the plan pulled towards the policy.
-    let projected = IpsoConfig {
-        project_level: 0.4,
-        project_plan_level: 0.1,
-        ..plain.clone()
-    };
-    for cfg in [plain, projected] {
-        switch_rule_holds(&cfg);
-    }
+    switch_rule_holds(&plain);
 }
 
 fn switch_rule_holds(cfg: &IpsoConfig) {

@@ -6,6 +6,7 @@ use super::run_dir::{
     Resumed, check_same_settings, check_writable_dir, load_eval_policy, policy_fingerprint,
     resume_run, spec_label, write_summaries,
 };
+use super::shard::Shard;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_dynamics::maze::MazeDynamics;
@@ -60,6 +61,10 @@ pub struct EvalMazeArgs {
     /// (slower, same results to 1e-5): to time what the fast path saves.
     #[arg(long)]
     pub reference_unet: bool,
+    /// Run only the trials with index ≡ K (mod N), e.g. `0/4` (one job of a job array; a
+    /// table's `--merge` joins the shards).
+    #[arg(long, value_name = "K/N", value_parser = super::shard::parse_shard)]
+    pub shard: Option<Shard>,
     /// Method settings.
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -81,7 +86,7 @@ pub fn controller(
             max_step: MazeParams::default().max_step,
         },
         obstacles: ObstacleSet::from_cells(obstacles.iter().copied()),
-        agent_radius: MazeParams::default().agent_radius + settings.safety,
+        agent_radius: MazeParams::default().agent_radius,
         margin: settings.margin,
         extent: [layout.rows() as f64, layout.cols() as f64],
     };
@@ -193,21 +198,22 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         ))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    check_same_settings(
-        &out,
-        &json!({
-            "method": a.method,
-            "obstacles": a.obstacles,
-            "placement": format!("{placement:?}, goal kept reachable"),
-            "layout": a.layout,
-            "layout_cells": layout.to_text(),
-            "seed": a.seed,
-            "policy": a.policy.display().to_string(),
-            "policy_fnv1a": policy_fingerprint(&a.policy)?,
-            "reference_unet": a.reference_unet,
-            "settings": settings,
-        }),
-    )?;
+    let mut identity = json!({
+    "method": a.method,
+    "obstacles": a.obstacles,
+    "placement": format!("{placement:?}, goal kept reachable"),
+    "layout": a.layout,
+    "layout_cells": layout.to_text(),
+    "seed": a.seed,
+    "policy": a.policy.display().to_string(),
+    "policy_fnv1a": policy_fingerprint(&a.policy)?,
+    "reference_unet": a.reference_unet,
+    "settings": settings,
+    });
+    if let Some(shard) = a.shard {
+        identity["shard"] = json!(shard.label());
+    }
+    check_same_settings(&out, &identity)?;
     if let Some(dir) = &a.render {
         check_writable_dir("--render", dir)?;
     }
@@ -237,8 +243,11 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             .map(|t| (t, None))
             .collect(),
     };
+    let owned = |t: usize| a.shard.is_none_or(|s| s.owns(t));
+    let total = (0..a.trials).filter(|&t| owned(t)).count();
+    let bar = super::progress::trials_bar(total, done.len(), &format!("maze {}", a.method));
     for (trial, obstacle) in trials {
-        if done.iter().any(|r| r.trial == trial.index) {
+        if !owned(trial.index) || done.iter().any(|r| r.trial == trial.index) {
             continue;
         }
         env.clear_obstacles();
@@ -248,19 +257,22 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         let cells: Vec<(usize, usize)> = obstacle.into_iter().collect();
         let mut ctrl = controller(&a.method, &policy, &layout, &cells, &settings)?;
         let (record, trace) = run_maze_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
-        eprintln!(
-            "trial {:3}: {:?} -> {:?} {} in {} steps ({:.1} s)",
-            trial.index,
-            trial.start,
-            trial.goal,
-            if record.success {
-                "success".to_string()
-            } else {
-                record.reason.clone().unwrap_or_default()
-            },
-            record.steps,
-            trace.wall_s
-        );
+        bar.suspend(|| {
+            eprintln!(
+                "trial {:3}: {:?} -> {:?} {} in {} steps ({:.1} s)",
+                trial.index,
+                trial.start,
+                trial.goal,
+                if record.success {
+                    "success".to_string()
+                } else {
+                    record.reason.clone().unwrap_or_default()
+                },
+                record.steps,
+                trace.wall_s
+            )
+        });
+        bar.inc(1);
         if let Some(dir) = &a.render {
             render_trial(
                 &layout,
@@ -286,6 +298,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         timings.push(timing);
         done.push(record);
     }
+    bar.finish_and_clear();
     done.sort_by_key(|r| r.trial);
     let successes = done.iter().filter(|r| r.success).count();
     let count = |why: &str| {
@@ -315,38 +328,4 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         out.display()
     );
     Ok(summary)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use ipso_steer::controller::Context;
-    use rand::SeedableRng;
-
-    #[test]
-    fn safety_grows_the_obstacle_the_planners_see() {
-        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/maze");
-        let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir)).unwrap());
-        let layout = MazeLayout::large();
-        // Along row 1 from (1, 1) to the goal (1, 4): the free cell (2, 2) lies beside the
-        // route, half a cell from it, so only an obstacle grown by more than that is in the way.
-        let o = [1.0f32, 1.0, 1.0, 4.0, 1.0, 1.0, 1.0, 4.0];
-        let planned = |safety: f64| {
-            let settings = MethodSettings {
-                safety,
-                ..MethodSettings::maze()
-            };
-            let mut c = controller("ipso", &policy, &layout, &[(2, 2)], &settings).unwrap();
-            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-            c.decide(Context {
-                obs_history: &o,
-                plan_state: &[1.0, 1.0],
-                rng: &mut rng,
-            })
-            .unwrap()
-            .planned
-        };
-        assert!(!planned(0.0), "the true obstacle is beside the route");
-        assert!(planned(0.7), "grown by 0.7 cells it covers the route");
-    }
 }

@@ -9,6 +9,7 @@ use super::run_dir::{
     Resumed, check_same_settings, check_writable_dir, check_writable_file, file_fingerprint,
     load_eval_policy, policy_fingerprint, resume_run, spec_label, write_summaries,
 };
+use super::shard::Shard;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_envs::pusht::Obstacle;
@@ -92,6 +93,10 @@ pub struct EvalPushTArgs {
     /// `noise_scale` (in policy.json; 1 unless written there): the sampling temperature.
     #[arg(long, allow_negative_numbers = true)]
     pub noise_scale: Option<f32>,
+    /// Run only the trials with index ≡ K (mod N), e.g. `0/4` (one job of a job array; a
+    /// table's `--merge` joins the shards).
+    #[arg(long, value_name = "K/N", value_parser = super::shard::parse_shard)]
+    pub shard: Option<Shard>,
     /// Method settings (PushT defaults: pixel margins and speeds).
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -227,21 +232,14 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "model_weights_fnv1a": model_file.as_deref().map(file_fingerprint).transpose()?,
         "reference_unet": a.reference_unet,
         "policy_ddim_steps": policy.meta.schedule.ddim_steps,
+        "policy_sampler": policy.meta.schedule.sampler.name(),
+        "policy_noise_scale": policy.meta.schedule.noise_scale,
+        "check_models": a.check_models,
+        "check_models_weights_fnv1a": checker_files,
         "settings": settings,
     });
-    // Written only when used, so runs made before the option still resume.
-    if !a.check_models.is_empty() {
-        identity["check_models"] = json!(a.check_models);
-        identity["check_models_weights_fnv1a"] = json!(checker_files);
-    }
-    // Written only when not the default, so runs made before the option still resume.
-    let policy_sampler = policy.meta.schedule.sampler;
-    if !policy_sampler.is_ddim() {
-        identity["policy_sampler"] = json!(policy_sampler.name());
-    }
-    let noise_scale = policy.meta.schedule.noise_scale;
-    if noise_scale != 1.0 {
-        identity["policy_noise_scale"] = json!(noise_scale);
+    if let Some(shard) = a.shard {
+        identity["shard"] = json!(shard.label());
     }
     check_same_settings(&out, &identity)?;
     if let Some(dir) = &a.render {
@@ -259,9 +257,11 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     } = resume_run::<PushTTrialRecord>(&out, a.trials)?;
     let finished: Vec<usize> = done.iter().map(|r| r.trial).collect();
     let trials = make_pusht_trials(a.trials, a.seed, seeds, sampler.as_ref())?;
+    let owned = |t: usize| a.shard.is_none_or(|s| s.owns(t));
+    let total = (0..a.trials).filter(|&t| owned(t)).count();
     let todo: Vec<_> = trials
         .iter()
-        .filter(|t| !finished.contains(&t.index))
+        .filter(|t| owned(t.index) && !finished.contains(&t.index))
         .collect();
     let opts = |index: usize| PushTRunOptions {
         obs_steps: policy.meta.obs_steps,
@@ -272,6 +272,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         .num_threads(a.jobs)
         .build()
         .context("cannot start the trial threads")?;
+    let bar = super::progress::trials_bar(total, done.len(), &format!("pusht {}", a.method));
     for batch in todo.chunks(a.jobs) {
         let results: Vec<Result<_>> = pool.install(|| {
             batch
@@ -288,19 +289,22 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         });
         for (trial, res) in batch.iter().zip(results) {
             let ((record, trace), goal) = res?;
-            eprintln!(
-                "trial {:3} (reset seed {}): {} after {} steps, max coverage {:.3} ({:.1} s)",
-                trial.index,
-                trial.env_seed,
-                if record.success {
-                    "success".to_string()
-                } else {
-                    record.reason.clone().unwrap_or_default()
-                },
-                record.steps,
-                record.max_coverage,
-                trace.wall_s
-            );
+            bar.suspend(|| {
+                eprintln!(
+                    "trial {:3} (reset seed {}): {} after {} steps, max coverage {:.3} ({:.1} s)",
+                    trial.index,
+                    trial.env_seed,
+                    if record.success {
+                        "success".to_string()
+                    } else {
+                        record.reason.clone().unwrap_or_default()
+                    },
+                    record.steps,
+                    record.max_coverage,
+                    trace.wall_s
+                )
+            });
+            bar.inc(1);
             if let Some(file) = &a.episodes {
                 append_jsonl(file, &recorded_episode(&record, &trace.scenes))?;
             }
@@ -330,6 +334,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
             done.push(record);
         }
     }
+    bar.finish_and_clear();
     done.sort_by_key(|r| r.trial);
     let score = PushTScore::of(&done, PushTParams::default().success_threshold);
     let summary = json!({

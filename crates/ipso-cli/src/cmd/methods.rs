@@ -1,14 +1,33 @@
-//! The settings of the methods (IPSO, Planner, PHR, Guided) of a task as one TOML file
-//! (`--methods FILE`; every key optional — what it leaves out keeps the task's defaults —
-//! unknown keys rejected), with command-line overrides for the knobs a sensitivity sweep
-//! varies.
+//! The settings of the methods (IPSO, Planner, PHR, Guided) of a task as one TOML file or
+//! named preset (`--methods FILE|PRESET`; every key optional — what it leaves out keeps the
+//! task's defaults — unknown keys rejected), with `--set KEY=VALUE` overrides and flags for the
+//! two knobs a sensitivity sweep varies (`--t-hat`, `--w-align`). The presets are the named
+//! extensions of the paper's method (`configs/methods/*.toml`, built into the binary).
 
+use super::overrides::{self, merge};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_steer::guided::GuidedConfig;
-use ipso_steer::ipso::{IpsoConfig, SamplePick};
+use ipso_steer::ipso::IpsoConfig;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
+
+/// The named presets (`--methods NAME`): the extensions the tables use, as shipped in
+/// `configs/methods/`.
+pub const PRESETS: [(&str, &str); 3] = [
+    (
+        "maze_ipso_plus",
+        include_str!("../../../../configs/methods/maze_ipso_plus.toml"),
+    ),
+    (
+        "pusht_ipso_plus",
+        include_str!("../../../../configs/methods/pusht_ipso_plus.toml"),
+    ),
+    (
+        "pusht_ipso_plus16",
+        include_str!("../../../../configs/methods/pusht_ipso_plus16.toml"),
+    ),
+];
 
 /// Settings of every method of a task.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -17,27 +36,11 @@ pub struct MethodSettings {
     /// Margin of the smooth obstacle penalty shared by the planners (task units: maze cells,
     /// PushT pixels).
     pub margin: f64,
-    /// Extra clearance the planners' G demands (task units): the obstacle as IPSO, PHR and the
-    /// planner see it is grown by this much, a buffer against the planning model's error
-    /// (maze: added to the agent radius of G's contact test; PushT: to the obstacle's radius,
-    /// for G and the margin term). 0 (default): off,
-    /// G is the true obstacle. Not written when 0, so earlier runs still resume.
-    #[serde(skip_serializing_if = "ipso_steer::is_zero_f64")]
-    pub safety: f64,
-    /// PushT: G (and its margin term) also checks the agent disc along its path between
-    /// predicted steps (the segment joining them), as the maze's G does and as the
-    /// environment, which checks contact after every physics substep, sees it; false
-    /// (default): at the predicted steps only. The maze refuses it (its G is swept already).
-    /// Not written when off.
-    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    /// PushT, an extension: G (and its margin term) also checks the agent disc along its path
+    /// between predicted steps, as the environment (which checks contact after every physics
+    /// substep) sees it; false (default): at the predicted steps only. The maze refuses it (its
+    /// G is swept already).
     pub swept_agent: bool,
-    /// PushT: extra clearance G (and its margin term) demands of the predicted T only, px, on
-    /// top of `safety`, capped at the block's current clearance (a block already nearer may
-    /// stay, not come closer) — the agent's predicted path is exact with the shipped keypoint
-    /// models (`exact_agent`), the block's is not. 0 (default): off; not written when 0. The
-    /// maze refuses it (its agent is the only body).
-    #[serde(skip_serializing_if = "ipso_steer::is_zero_f64")]
-    pub block_safety: f64,
     /// Policy samples PHR ranks.
     pub phr_samples: usize,
     /// IPSO and the planner baseline.
@@ -66,9 +69,7 @@ impl MethodSettings {
     pub fn maze() -> Self {
         Self {
             margin: 0.3,
-            safety: 0.0,
             swept_agent: false,
-            block_safety: 0.0,
             phr_samples: 10,
             ipso: IpsoConfig::default(),
             guided: GuidedConfig::default(),
@@ -79,9 +80,7 @@ impl MethodSettings {
     pub fn pusht() -> Self {
         Self {
             margin: 10.0,
-            safety: 0.0,
             swept_agent: false,
-            block_safety: 0.0,
             phr_samples: 10,
             ipso: IpsoConfig::pusht(),
             guided: GuidedConfig {
@@ -99,163 +98,100 @@ impl MethodSettings {
             Task::PushT => Self::pusht(),
         }
     }
-}
 
-/// Lay the keys of `over` onto `base`, table by table.
-fn merge(base: &mut toml::Value, over: toml::Value) {
-    match (base, over) {
-        (toml::Value::Table(b), toml::Value::Table(o)) => {
-            for (k, v) in o {
-                match b.get_mut(&k) {
-                    Some(slot) => merge(slot, v),
-                    None => {
-                        b.insert(k, v);
-                    }
-                }
-            }
+    /// What these settings use beyond the paper's method, by setting name (empty: none).
+    pub fn extensions(&self) -> Vec<&'static str> {
+        let mut on = self.ipso.extensions.names();
+        if self.swept_agent {
+            on.push("swept_agent");
         }
-        (slot, v) => *slot = v,
+        on
     }
 }
 
 /// Command-line options choosing the method settings.
 #[derive(Args, Debug, Clone, Default)]
 pub struct MethodArgs {
-    /// TOML file with method settings (keys `margin`, `phr_samples`, `[ipso]`, `[ipso.cem]`,
-    /// `[ipso.alignment]`, `[guided]`); defaults for what it leaves out.
-    #[arg(long)]
-    pub methods: Option<PathBuf>,
+    /// Method settings: a TOML file (keys `margin`, `phr_samples`, `swept_agent`, `[ipso]`,
+    /// `[ipso.cem]`, `[ipso.alignment]`, `[ipso.extensions]`, `[guided]`) or a preset name
+    /// (maze_ipso_plus, pusht_ipso_plus, pusht_ipso_plus16); defaults for what it leaves out.
+    #[arg(long, value_name = "FILE|PRESET")]
+    pub methods: Option<String>,
+    /// Override a setting by its dotted key, after the file (repeatable), e.g.
+    /// `--set ipso.cem.iterations=3`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Override IPSO's noise level t̂ of the alignment cost (fraction of the training steps).
     #[arg(long, allow_negative_numbers = true)]
     pub t_hat: Option<f64>,
     /// Override IPSO's weight of the alignment cost.
     #[arg(long, allow_negative_numbers = true)]
     pub w_align: Option<f64>,
-    /// Override IPSO's `w_goal` (weight of the predicted distance from the task's goal; PushT
-    /// only; 0: off).
-    #[arg(long, allow_negative_numbers = true)]
-    pub w_goal: Option<f64>,
-    /// Turn on `swept_agent` (PushT: G checks the agent along its path between predicted
-    /// steps).
-    #[arg(long)]
-    pub swept_agent: bool,
-    /// Override IPSO's `sample_pick` (which policy draw a replan checks: first, aligned,
-    /// medoid, goal, goal_margin or finish).
-    #[arg(long, value_parser = parse_sample_pick)]
-    pub sample_pick: Option<SamplePick>,
-    /// Override IPSO's `project_level` (proposals pulled towards the policy; 0: off).
-    #[arg(long, allow_negative_numbers = true)]
-    pub project_level: Option<f64>,
-    /// Override IPSO's `project_plan_level` (the plan pulled towards the policy; 0: off).
-    #[arg(long, allow_negative_numbers = true)]
-    pub project_plan_level: Option<f64>,
-    /// Override IPSO's `redirected_samples` (policy samples asked for other goals join the
-    /// proposals; 0: off).
-    #[arg(long)]
-    pub redirected_samples: Option<usize>,
-    /// Override IPSO's `commit_replans` (replans that follow a chosen redirected sample's
-    /// target; 0: off).
-    #[arg(long)]
-    pub commit_replans: Option<usize>,
-    /// Override IPSO's `action_steps` (steps every IPSO call executes before the next replan;
-    /// 0: the policy's own).
-    #[arg(long)]
-    pub ipso_action_steps: Option<usize>,
-    /// Override IPSO's `policy_variants` (random-walk copies of each policy sample join the
-    /// proposals; 0: off).
-    #[arg(long)]
-    pub policy_variants: Option<usize>,
-    /// Override IPSO's `variant_std` (per-step spread of those copies, raw units).
-    #[arg(long, allow_negative_numbers = true)]
-    pub variant_std: Option<f64>,
-    /// Override IPSO's `policy_samples` (policy draws per replan: checked, picked from and
-    /// proposed to CEM).
-    #[arg(long)]
-    pub policy_samples: Option<usize>,
+    /// A preset a table column lays over the file, before `--set` and the flags.
+    #[arg(skip)]
+    pub preset: Option<&'static str>,
+}
+
+/// The text and a label of `--methods`: a preset's (by name) or a file's.
+fn methods_text(spec: &str) -> Result<(String, String)> {
+    if let Some((_, text)) = PRESETS.iter().find(|(name, _)| *name == spec) {
+        return Ok((text.to_string(), format!("the preset {spec}")));
+    }
+    let path = PathBuf::from(spec);
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        let names: Vec<&str> = PRESETS.iter().map(|(n, _)| *n).collect();
+        format!(
+            "--methods {spec}: not a preset ({}) and cannot read it as a file",
+            names.join(", ")
+        )
+    })?;
+    Ok((text, format!("{} (--methods)", path.display())))
 }
 
 impl MethodArgs {
-    /// The settings: the task's defaults, the file's keys over them, then the overrides,
-    /// validated.
+    /// The settings: the task's defaults, the file's (or preset's) keys over them, a column's
+    /// preset, the `--set` overrides, then the flags, validated.
     pub fn resolve(&self, task: Task) -> Result<MethodSettings> {
-        let mut m = MethodSettings::of(task);
-        if let Some(path) = &self.methods {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read the methods file {}", path.display()))?;
-            let bad = || format!("{} is not a valid methods file", path.display());
-            let over: toml::Value = toml::from_str(&text).with_context(bad)?;
-            let mut base = toml::Value::try_from(&m).context("settings serialise")?;
-            merge(&mut base, over);
-            m = base.try_into().with_context(bad)?;
+        let mut doc =
+            toml::Value::try_from(MethodSettings::of(task)).context("settings serialise")?;
+        let mut layers = Vec::new();
+        if let Some(spec) = &self.methods {
+            layers.push(methods_text(spec)?);
         }
+        if let Some(name) = self.preset {
+            layers.push(methods_text(name)?);
+        }
+        for (text, label) in layers {
+            let over: toml::Value = toml::from_str(&text)
+                .with_context(|| format!("{label} is not a valid methods file"))?;
+            merge(&mut doc, over);
+            MethodSettings::deserialize(doc.clone())
+                .with_context(|| format!("{label} is not a valid methods file"))?;
+        }
+        for s in &self.set {
+            overrides::apply(&mut doc, &overrides::parse(s)?)?;
+            MethodSettings::deserialize(doc.clone()).with_context(|| format!("--set {s}"))?;
+        }
+        let mut m = MethodSettings::deserialize(doc).context("method settings")?;
         if let Some(t) = self.t_hat {
             m.ipso.alignment.noise_level = t;
+            m.ipso
+                .alignment
+                .validate()
+                .map_err(|e| anyhow::anyhow!("--t-hat {t}: {e}"))?;
         }
         if let Some(w) = self.w_align {
             m.ipso.w_align = w;
-        }
-        if let Some(w) = self.w_goal {
-            m.ipso.w_goal = w;
-        }
-        if self.swept_agent {
-            m.swept_agent = true;
-        }
-        if let Some(k) = self.sample_pick {
-            m.ipso.sample_pick = k;
-        }
-        if let Some(l) = self.project_level {
-            m.ipso.project_level = l;
-        }
-        if let Some(l) = self.project_plan_level {
-            m.ipso.project_plan_level = l;
-        }
-        if let Some(n) = self.redirected_samples {
-            m.ipso.redirected_samples = n;
-        }
-        if let Some(n) = self.commit_replans {
-            m.ipso.commit_replans = n;
-        }
-        if let Some(n) = self.ipso_action_steps {
-            m.ipso.action_steps = n;
-        }
-        if let Some(n) = self.policy_variants {
-            m.ipso.policy_variants = n;
-        }
-        if let Some(v) = self.variant_std {
-            m.ipso.variant_std = v;
-        }
-        if let Some(n) = self.policy_samples {
-            m.ipso.policy_samples = n;
+            if !(w.is_finite() && w >= 0.0) {
+                bail!("--w-align {w}: must be finite and >= 0");
+            }
         }
         m.validate()?;
         if task == Task::Maze && m.swept_agent {
             bail!("swept_agent: PushT only (the maze's G checks the agent's path already)");
         }
-        if task == Task::Maze && m.block_safety != 0.0 {
-            bail!("block_safety: PushT only (the maze has no block; use `safety`)");
-        }
-        if task == Task::PushT
-            && m.ipso.redirected_samples > 0
-            && m.ipso.redirect_distances == IpsoConfig::default().redirect_distances
-        {
-            bail!(
-                "ipso.redirect_distances: PushT shifts its observations by these distances in \
-                 pixels; set them (e.g. [60.0, 120.0]), the default {:?} is in maze cells",
-                m.ipso.redirect_distances
-            );
-        }
         Ok(m)
     }
-}
-
-/// A `sample_pick` name as a methods file spells it.
-fn parse_sample_pick(s: &str) -> Result<SamplePick, String> {
-    SamplePick::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(s))
-        .map_err(|_| {
-            format!(
-                "`{s}` is not a sample pick (first, aligned, medoid, goal, goal_margin, finish)"
-            )
-        })
 }
 
 impl MethodSettings {
@@ -263,12 +199,6 @@ impl MethodSettings {
     pub fn validate(&self) -> Result<()> {
         if !(self.margin.is_finite() && self.margin >= 0.0) {
             bail!("margin: must be finite and >= 0");
-        }
-        if !(self.safety.is_finite() && self.safety >= 0.0) {
-            bail!("safety: must be finite and >= 0");
-        }
-        if !(self.block_safety.is_finite() && self.block_safety >= 0.0) {
-            bail!("block_safety: must be finite and >= 0");
         }
         if self.phr_samples == 0 {
             bail!("phr_samples: must be >= 1");

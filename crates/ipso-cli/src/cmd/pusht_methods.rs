@@ -8,8 +8,9 @@ use ipso_envs::pusht::keypoints::world_keypoints;
 use ipso_envs::pusht::{Obstacle, PushTParams};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Controller, PolicyController};
+use ipso_steer::extensions::PickKind;
 use ipso_steer::guided::{GuidedController, TargetGuidance};
-use ipso_steer::ipso::{IpsoController, Objective, SamplePick};
+use ipso_steer::ipso::{IpsoController, Objective};
 use ipso_steer::phr::PhrController;
 use ipso_steer::pusht::PushTObstacleCost;
 use std::sync::Arc;
@@ -28,21 +29,14 @@ pub fn pusht_controller(
     let params = PushTParams::default();
     let cost = PushTObstacleCost {
         dynamics: model.clone(),
-        obstacles: obstacles
-            .iter()
-            .map(|o| Obstacle {
-                radius: o.radius + s.safety,
-                ..*o
-            })
-            .collect(),
+        obstacles: obstacles.to_vec(),
         agent_radius: params.agent_radius,
         margin: s.margin,
         goal: Some(world_keypoints(&params.goal())),
         // Only the finish pick reads it: no coverage test on every CEM sample otherwise.
-        finish: (s.ipso.sample_pick == SamplePick::Finish)
+        finish: (s.ipso.extensions.sample_pick == PickKind::Finish)
             .then(|| (params.goal(), params.success_threshold)),
         swept: s.swept_agent,
-        block_safety: s.block_safety,
         checkers: checkers.to_vec(),
     };
     let ipso = |objective| -> Result<Box<dyn Controller>> {

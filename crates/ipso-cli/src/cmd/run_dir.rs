@@ -143,10 +143,20 @@ pub fn check_writable_file(flag: &str, file: &Path) -> Result<()> {
         .with_context(|| format!("{flag}: cannot write {}", file.display()))
 }
 
-/// Record `identity` (method, seed, settings, fingerprints…) in `out/methods.json`; when the
-/// directory already holds results made with another identity, refuse.
+/// The format of run records (`methods.json` and the files beside it): raised whenever what a
+/// run records changes, so a directory written by another version is refused, never resumed
+/// into.
+pub const RUN_FORMAT: u64 = 2;
+
+/// Record `identity` (method, seed, settings, fingerprints…) with the [`RUN_FORMAT`] in
+/// `out/methods.json`; when the directory already holds results of another format or made with
+/// another identity, refuse.
 pub fn check_same_settings(out: &Path, identity: &serde_json::Value) -> Result<()> {
     let path = out.join("methods.json");
+    let mut identity = identity.clone();
+    if let Some(map) = identity.as_object_mut() {
+        map.insert("format".to_string(), RUN_FORMAT.into());
+    }
     let has_results = std::fs::metadata(out.join("results.jsonl")).is_ok_and(|m| m.len() > 0);
     if has_results && !path.exists() {
         bail!(
@@ -158,16 +168,24 @@ pub fn check_same_settings(out: &Path, identity: &serde_json::Value) -> Result<(
     if let (true, Ok(text)) = (has_results, std::fs::read_to_string(&path)) {
         let before: serde_json::Value = serde_json::from_str(&text)
             .with_context(|| format!("{} is not valid JSON", path.display()))?;
-        if &before != identity {
+        let format = before.get("format").and_then(|f| f.as_u64());
+        if format != Some(RUN_FORMAT) {
+            bail!(
+                "{} holds results written by another version of ipso (run format {}, this one writes {RUN_FORMAT}); use another --out or delete it",
+                out.display(),
+                format.map_or("1 or older".to_string(), |f| f.to_string())
+            );
+        }
+        if before != identity {
             bail!(
                 "{} holds results made with other settings (differing in {} of {}); use another --out or delete it",
                 out.display(),
-                differing_keys(&before, identity).join(", "),
+                differing_keys(&before, &identity).join(", "),
                 path.display()
             );
         }
     }
-    std::fs::write(&path, serde_json::to_string_pretty(identity)?)
+    std::fs::write(&path, serde_json::to_string_pretty(&identity)?)
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
@@ -212,18 +230,51 @@ pub fn write_summaries(
     Ok(timing)
 }
 
-/// A results table as markdown: a header row of columns, then our row and the paper's.
+/// A results table as markdown: a header row of columns, then our row and the paper's. A
+/// column whose cell lists an `extension` (what it uses beyond the paper's method) is marked †,
+/// and a footnote under the table says what each uses.
 pub fn markdown_table(title: &str, columns: &[&str], cells: &[serde_json::Value]) -> String {
     let row = |f: &dyn Fn(&serde_json::Value) -> String| -> String {
         cells.iter().map(f).collect::<Vec<_>>().join(" | ")
     };
-    format!(
+    let uses = |c: &serde_json::Value| -> Vec<String> {
+        c["extension"].as_array().map_or(Vec::new(), |a| {
+            a.iter()
+                .filter_map(|v| v.as_str().map(str::to_string))
+                .collect()
+        })
+    };
+    let heads: Vec<String> = columns
+        .iter()
+        .zip(cells)
+        .map(|(name, c)| {
+            if uses(c).is_empty() {
+                name.to_string()
+            } else {
+                format!("{name} †")
+            }
+        })
+        .collect();
+    let mut md = format!(
         "| {title} | {} |\n|---|{}\n| ours | {} |\n| paper | {} |\n",
-        columns.join(" | "),
+        heads.join(" | "),
         "---|".repeat(columns.len()),
         row(&|c| format!("{}/{}", c["successes"], c["trials"])),
         row(&|c| c["paper"].as_str().unwrap_or("-").to_string()),
-    )
+    );
+    let notes: Vec<String> = columns
+        .iter()
+        .zip(cells)
+        .filter(|(_, c)| !uses(c).is_empty())
+        .map(|(name, c)| format!("{name}: {}", uses(c).join(", ")))
+        .collect();
+    if !notes.is_empty() {
+        md.push_str(&format!(
+            "\n† extension, beyond the paper's method (docs/protocol.md) — {}.\n",
+            notes.join("; ")
+        ));
+    }
+    md
 }
 
 /// Write `table.md` and `table.json` (`{"task", "seed", "rows"}`) into `out` and print the
@@ -259,6 +310,13 @@ mod tests {
             md,
             "| maze (seed 0) | IPSO | Oracle |\n|---|---|---|\n| ours | 9/33 | 0/33 |\n| paper | 25/33 | - |\n"
         );
+        let marked = [
+            cells[0].clone(),
+            serde_json::json!({"successes": 20, "trials": 33, "extension": ["w_goal", "swept_agent"]}),
+        ];
+        let md = markdown_table("t", &["IPSO", "IPSO+"], &marked);
+        assert!(md.starts_with("| t | IPSO | IPSO+ † |"), "{md}");
+        assert!(md.ends_with("— IPSO+: w_goal, swept_agent.\n"), "{md}");
     }
 
     #[test]
@@ -316,6 +374,12 @@ mod tests {
         check_same_settings(&out, &second).unwrap();
         let e = check_same_settings(&out, &first).unwrap_err().to_string();
         assert!(e.contains("differing in method of"), "{e}");
+        // A record of an older version (no format, or another one) is refused as such.
+        for old in ["{\"method\": \"phr\", \"seed\": 0}", "{\"format\": 1}"] {
+            std::fs::write(out.join("methods.json"), old).unwrap();
+            let e = check_same_settings(&out, &second).unwrap_err().to_string();
+            assert!(e.contains("another version of ipso (run format"), "{e}");
+        }
         std::fs::remove_dir_all(&out).unwrap();
     }
 }

@@ -1,14 +1,13 @@
 //! `ipso table maze`: the maze row of Table 1 — every method on the same seeded trials with the
 //! obstacle on the policy's path, plus the policy without obstacle — as markdown and JSON, the
-//! reference paper's row beside it, and four extra columns: IPSO with the proposals and the
-//! plan pulled towards the policy (the `project_level` options), IPSO with policy samples asked
-//! for other goals among its proposals (`redirected_samples`), and the same with a chosen
-//! redirected target followed for a few replans (`commit_replans`), once at the policy's pace
-//! and once replanning every 2 steps (`action_steps`). Each column resumes independently.
+//! reference paper's row beside it, and one extension column, IPSO+ (the preset
+//! `maze_ipso_plus`: redirected draws, committed detours, 2-step replans), marked as such.
+//! Each column resumes independently.
 
 use super::eval_maze::{EvalMazeArgs, check, evaluate};
-use super::methods::MethodArgs;
+use super::methods::{MethodArgs, Task};
 use super::run_dir::{markdown_table, spec_label, write_table};
+use super::shard::{Shard, merge_column};
 use anyhow::{Context, Result};
 use clap::Args;
 use ipso_envs::maze::{MazeLayout, save_image_png};
@@ -44,6 +43,14 @@ pub struct TableMazeArgs {
     /// policy's predicted path) or `policy-path-nearest` (its first cell a few steps ahead).
     #[arg(long, default_value = "policy-path")]
     pub obstacles: String,
+    /// Run only the trials with index ≡ K (mod N) of every column, e.g. `0/4`, into `--out`
+    /// (one job of a job array; `--merge` joins the shards).
+    #[arg(long, value_name = "K/N", value_parser = super::shard::parse_shard, conflicts_with = "merge")]
+    pub shard: Option<Shard>,
+    /// Join the shard runs in these directories (each a `--shard K/N` run's `--out`, every K
+    /// once) into `--out`, then write the table from them.
+    #[arg(long, value_name = "DIR", num_args = 1..)]
+    pub merge: Vec<PathBuf>,
     /// Method settings.
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -59,66 +66,11 @@ struct Column {
     with_obstacle: bool,
     /// The reference paper's successes out of 33.
     paper: Option<usize>,
-    /// Which IPSO options the column adds to the table's settings.
-    variant: Variant,
+    /// The preset the column lays over the table's settings (an extension), if any.
+    preset: Option<&'static str>,
 }
 
-/// The method options a column adds to the table's settings (where those leave them unset).
-#[derive(Clone, Copy)]
-enum Variant {
-    /// The settings as given.
-    Plain,
-    /// Proposals and plan pulled towards the policy (`configs/methods/maze_projected.toml`;
-    /// levels chosen on seed 7).
-    Projected,
-    /// 32 policy samples asked for goals around the agent among the proposals
-    /// (`configs/methods/maze_redirected.toml`; chosen on seed 7).
-    Redirected,
-    /// [`Variant::Redirected`], and a chosen redirected target followed for 2 more replans
-    /// (`configs/methods/maze_committed.toml`; chosen on seeds 7 and 8).
-    Committed,
-    /// [`Variant::Committed`] replanning every 2 steps, the target followed for 16 replans
-    /// (`configs/methods/maze_committed_short.toml`; chosen on seeds 7 and 8).
-    CommittedShort,
-}
-
-impl Variant {
-    /// The column's method settings: the table's, plus this variant's options.
-    fn settings(self, settings: &MethodArgs) -> MethodArgs {
-        let mut s = settings.clone();
-        match self {
-            Variant::Plain => {}
-            Variant::Projected => {
-                s.project_level = s.project_level.or(Some(0.4));
-                s.project_plan_level = s.project_plan_level.or(Some(0.1));
-            }
-            Variant::Redirected => s.redirected_samples = s.redirected_samples.or(Some(32)),
-            Variant::Committed => {
-                s.redirected_samples = s.redirected_samples.or(Some(32));
-                s.commit_replans = s.commit_replans.or(Some(2));
-            }
-            Variant::CommittedShort => {
-                s.redirected_samples = s.redirected_samples.or(Some(32));
-                s.commit_replans = s.commit_replans.or(Some(16));
-                s.ipso_action_steps = s.ipso_action_steps.or(Some(2));
-            }
-        }
-        s
-    }
-
-    /// The output directory name of a column of this variant.
-    fn dir(self, method: &str, obstacles: &str) -> String {
-        match self {
-            Variant::Plain => format!("{method}-{obstacles}"),
-            Variant::Projected => format!("{method}-projected-{obstacles}"),
-            Variant::Redirected => format!("{method}-redirected-{obstacles}"),
-            Variant::Committed => format!("{method}-committed-{obstacles}"),
-            Variant::CommittedShort => format!("{method}-committed-short-{obstacles}"),
-        }
-    }
-}
-
-/// A column of the paper's row (no extra options).
+/// A column of the paper's row (no extension).
 const fn paper_column(
     name: &'static str,
     method: &'static str,
@@ -130,12 +82,12 @@ const fn paper_column(
         method,
         with_obstacle,
         paper: Some(paper),
-        variant: Variant::Plain,
+        preset: None,
     }
 }
 
 /// The table's columns, left to right.
-const ROWS: [Column; 10] = [
+const ROWS: [Column; 7] = [
     paper_column("Policy", "policy", true, 17),
     paper_column("Planner", "planner", true, 1),
     paper_column("IPSO", "ipso", true, 25),
@@ -143,32 +95,11 @@ const ROWS: [Column; 10] = [
     paper_column("Guided", "guided", true, 19),
     paper_column("Policy, no obstacle", "policy", false, 33),
     Column {
-        name: "IPSO + projection",
+        name: "IPSO+",
         method: "ipso",
         with_obstacle: true,
         paper: None,
-        variant: Variant::Projected,
-    },
-    Column {
-        name: "IPSO + redirected samples",
-        method: "ipso",
-        with_obstacle: true,
-        paper: None,
-        variant: Variant::Redirected,
-    },
-    Column {
-        name: "IPSO + redirected, committed",
-        method: "ipso",
-        with_obstacle: true,
-        paper: None,
-        variant: Variant::Committed,
-    },
-    Column {
-        name: "IPSO + committed, 2-step replans",
-        method: "ipso",
-        with_obstacle: true,
-        paper: None,
-        variant: Variant::CommittedShort,
+        preset: Some("maze_ipso_plus"),
     },
 ];
 
@@ -184,7 +115,11 @@ impl Column {
 
     /// The output directory name of this column under the table's placement.
     fn dir(&self, placement: &str) -> String {
-        self.variant.dir(self.method, self.obstacles(placement))
+        let obstacles = self.obstacles(placement);
+        match self.preset {
+            None => format!("{}-{obstacles}", self.method),
+            Some(preset) => format!("{preset}-{obstacles}"),
+        }
     }
 }
 
@@ -215,21 +150,32 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
             render: a.render.as_ref().map(|d| d.join(&dir)),
             out: Some(out.join(&dir)),
             reference_unet: false,
-            settings: column.variant.settings(&a.settings),
+            shard: a.shard,
+            settings: MethodArgs {
+                preset: column.preset,
+                ..a.settings.clone()
+            },
         }
     };
     // Every column's settings are checked before the first column runs.
     for column in &ROWS {
         check(&column_args(column)).with_context(|| format!("column {}", column.name))?;
     }
+    for column in &ROWS {
+        if !a.merge.is_empty() {
+            merge_column(&a.merge, &column.dir(&a.obstacles), &out)?;
+        }
+    }
     let mut cells = Vec::new();
     for column in &ROWS {
         eprintln!("== {}", column.name);
         let args = column_args(column);
         let summary = evaluate(&args)?;
+        let extension = args.settings.resolve(Task::Maze)?.extensions();
         cells.push(json!({
             "column": column.name,
             "method": column.method,
+            "extension": extension,
             "obstacles": args.obstacles,
             "successes": summary["successes"],
             "trials": summary["trials"],
@@ -238,7 +184,11 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
         }));
     }
     let header: Vec<&str> = ROWS.iter().map(|c| c.name).collect();
-    let md = markdown_table(&format!("maze (seed {})", a.seed), &header, &cells);
+    let title = match a.shard {
+        None => format!("maze (seed {})", a.seed),
+        Some(s) => format!("maze (seed {}, shard {})", a.seed, s.label()),
+    };
+    let md = markdown_table(&title, &header, &cells);
     write_table(&out, "maze", a.seed, &md, &cells)?;
     report_timing(&out, &a.obstacles)?;
     if let Some(dir) = &a.render {

@@ -1,19 +1,19 @@
 //! `ipso table pusht`: the PushT row of Table 1 — Policy, Planner, IPSO (keypoint model), PHR,
 //! Guided, Policy without obstacle — plus the model-error rows (IPSO and PHR with the weak
-//! keypoint model), the simulator-oracle row, and IPSO with the terms beyond the reference
-//! method (policy-sample variants, goal terms, finish pick; all three models, and the model
-//! trained also on IPSO's own trials with the shipped one as a second checker, with 8 and 16
-//! policy draws per replan), on the same seeded trials, as markdown and JSON with the
-//! reference paper's numbers beside ours. Each column resumes independently.
+//! keypoint model), the simulator-oracle row, and the extension columns IPSO+ (the presets
+//! `pusht_ipso_plus` and `pusht_ipso_plus16`: policy-sample variants, the goal term, the finish
+//! pick; all three models, and the model trained also on IPSO's own trials with the shipped one
+//! as a second checker), on the same seeded trials, as markdown and JSON with the reference
+//! paper's numbers beside ours. Each column resumes independently.
 
 use super::eval_pusht::{EvalPushTArgs, check, evaluate};
-use super::methods::MethodArgs;
+use super::methods::{MethodArgs, Task};
 use super::run_dir::{markdown_table, write_table};
+use super::shard::{Shard, merge_column};
 use anyhow::{Context, Result};
 use clap::Args;
 use ipso_eval::maze::{TimingSummary, TrialTiming};
 use ipso_eval::results::read_jsonl;
-use ipso_steer::ipso::SamplePick;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -38,6 +38,14 @@ pub struct TablePushTArgs {
     /// Write GIFs of the first trials of every column under DIR/COLUMN/.
     #[arg(long)]
     pub render: Option<PathBuf>,
+    /// Run only the trials with index ≡ K (mod N) of every column, e.g. `0/4`, into `--out`
+    /// (one job of a job array; `--merge` joins the shards).
+    #[arg(long, value_name = "K/N", value_parser = super::shard::parse_shard, conflicts_with = "merge")]
+    pub shard: Option<Shard>,
+    /// Join the shard runs in these directories (each a `--shard K/N` run's `--out`, every K
+    /// once) into `--out`, then write the table from them.
+    #[arg(long, value_name = "DIR", num_args = 1..)]
+    pub merge: Vec<PathBuf>,
     /// Method settings.
     #[command(flatten)]
     pub settings: MethodArgs,
@@ -57,22 +65,31 @@ struct Column {
     obstacles: &'static str,
     /// The reference paper's successes out of 60.
     paper: Option<usize>,
-    /// What IPSO gets beyond the table's settings ([`column_settings`]).
+    /// The preset the column lays over the table's settings (an extension), if any.
     extras: Extras,
 }
 
-/// What a column's IPSO adds to the table's settings.
+/// The extension preset a column lays over the table's settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Extras {
-    /// Nothing.
+    /// None: the paper's method.
     None,
-    /// The terms beyond the reference method (`configs/methods/pusht_finish.toml`): the
-    /// policy-sample variants, the goal distance in CEM's objective, the finish pick of the
+    /// `pusht_ipso_plus`: the policy-sample variants, the goal term, the finish pick of the
     /// policy's draws and the swept agent check.
-    Finish,
-    /// [`Extras::Finish`] with 16 policy draws per replan instead of 8
-    /// (`configs/methods/pusht_finish16.toml`).
-    Finish16,
+    Plus,
+    /// `pusht_ipso_plus16`: [`Extras::Plus`] with 16 policy draws per replan instead of 8.
+    Plus16,
+}
+
+impl Extras {
+    /// The preset's name.
+    fn preset(self) -> Option<&'static str> {
+        match self {
+            Extras::None => None,
+            Extras::Plus => Some("pusht_ipso_plus"),
+            Extras::Plus16 => Some("pusht_ipso_plus16"),
+        }
+    }
 }
 
 /// A column with an obstacle sampled by the protocol, with the given planning model.
@@ -125,45 +142,33 @@ const COLUMNS: [Column; 14] = [
         None,
         Extras::None,
     ),
+    with_obstacle("IPSO+ (keypoint model)", "ipso", "full", None, Extras::Plus),
+    with_obstacle("IPSO+ (weak model)", "ipso", "weak", None, Extras::Plus),
     with_obstacle(
-        "IPSO + finish (keypoint model)",
-        "ipso",
-        "full",
-        None,
-        Extras::Finish,
-    ),
-    with_obstacle(
-        "IPSO + finish (weak model)",
-        "ipso",
-        "weak",
-        None,
-        Extras::Finish,
-    ),
-    with_obstacle(
-        "IPSO + finish (simulator oracle)",
+        "IPSO+ (simulator oracle)",
         "ipso",
         "oracle",
         None,
-        Extras::Finish,
+        Extras::Plus,
     ),
     Column {
         check_models: &["full"],
         ..with_obstacle(
-            "IPSO + finish (own-data model, full as checker)",
+            "IPSO+ (own-data model, full as checker)",
             "ipso",
             OWN_DATA_MODEL,
             None,
-            Extras::Finish,
+            Extras::Plus,
         )
     },
     Column {
         check_models: &["full"],
         ..with_obstacle(
-            "IPSO + finish, 16 draws (own-data model, full as checker)",
+            "IPSO+, 16 draws (own-data model, full as checker)",
             "ipso",
             OWN_DATA_MODEL,
             None,
-            Extras::Finish16,
+            Extras::Plus16,
         )
     },
 ];
@@ -171,33 +176,13 @@ const COLUMNS: [Column; 14] = [
 /// The keypoint model trained also on IPSO's own trials (`configs/pusht_dynamics_own_data.toml`).
 const OWN_DATA_MODEL: &str = "models/pusht_dynamics/own_data";
 
-/// The settings of a column: the table's, and for a finish column also 8 random-walk copies
-/// of each policy sample at 10 px per step, `w_goal = 0.005`, `sample_pick = "finish"` and the
-/// swept agent check (`configs/methods/pusht_finish.toml`), and 16 policy draws for
-/// [`Extras::Finish16`] (`pusht_finish16.toml`), each where the table's settings leave it
-/// unset (all chosen on seeds 5 and 6).
-fn column_settings(settings: &MethodArgs, extras: Extras) -> MethodArgs {
-    let mut s = settings.clone();
-    if extras == Extras::Finish16 {
-        s.policy_samples = s.policy_samples.or(Some(16));
-    }
-    if extras != Extras::None {
-        s.policy_variants = s.policy_variants.or(Some(8));
-        s.variant_std = s.variant_std.or(Some(10.0));
-        s.w_goal = s.w_goal.or(Some(0.005));
-        s.sample_pick = s.sample_pick.or(Some(SamplePick::Finish));
-        s.swept_agent = true;
-    }
-    s
-}
-
 impl Column {
     /// The output directory name of the column.
     fn dir(&self) -> String {
         let extra = match self.extras {
             Extras::None => "",
-            Extras::Finish => "-finish",
-            Extras::Finish16 => "-finish16",
+            Extras::Plus => "-plus",
+            Extras::Plus16 => "-plus16",
         };
         // A model directory is named by its last part, checkers after a `+`.
         let short = |m: &str| m.rsplit('/').next().unwrap_or(m).to_string();
@@ -240,15 +225,24 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             episodes: None,
             out: Some(out.join(&name)),
             reference_unet: false,
+            shard: a.shard,
             ddim_steps: None,
             sampler: None,
             noise_scale: None,
-            settings: column_settings(&a.settings, c.extras),
+            settings: MethodArgs {
+                preset: c.extras.preset(),
+                ..a.settings.clone()
+            },
         }
     };
     // Every column's settings and models are checked before the first column runs.
     for c in &COLUMNS {
         check(&column_args(c)).with_context(|| format!("column {}", c.name))?;
+    }
+    for c in &COLUMNS {
+        if !a.merge.is_empty() {
+            merge_column(&a.merge, &c.dir(), &out)?;
+        }
     }
     for c in &COLUMNS {
         let (column, method, model, obstacles) = (c.name, c.method, c.model, c.obstacles);
@@ -257,11 +251,13 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
         let summary = evaluate(&args)?;
         let dir = args.out.as_deref().expect("every column has its own --out");
         let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
+        let extension = args.settings.resolve(Task::PushT)?.extensions();
         total += t.total_s;
         timing.insert(column.to_string(), serde_json::to_value(&t)?);
         cells.push(json!({
             "column": column,
             "method": method,
+            "extension": extension,
             "model": model,
             "check_models": c.check_models,
             "obstacles": obstacles,
@@ -274,7 +270,11 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
         }));
     }
     let header: Vec<&str> = COLUMNS.iter().map(|c| c.name).collect();
-    let md = markdown_table(&format!("PushT (seed {})", a.seed), &header, &cells);
+    let title = match a.shard {
+        None => format!("PushT (seed {})", a.seed),
+        Some(s) => format!("PushT (seed {}, shard {})", a.seed, s.label()),
+    };
+    let md = markdown_table(&title, &header, &cells);
     write_table(&out, "pusht", a.seed, &md, &cells)?;
     timing.insert("total_s".to_string(), json!(total));
     std::fs::write(
@@ -291,68 +291,32 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cmd::methods::Task;
-
-    /// The settings of a shipped methods file, `configs/methods/<name>.toml`, for PushT.
-    fn shipped_file(name: &str) -> crate::cmd::methods::MethodSettings {
-        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/methods");
-        MethodArgs {
-            methods: Some(PathBuf::from(format!("{dir}/{name}.toml"))),
-            ..Default::default()
-        }
-        .resolve(Task::PushT)
-        .unwrap()
-    }
 
     #[test]
-    fn finish_columns_add_their_settings_unless_the_table_sets_them() {
-        let plain = MethodArgs::default();
-        let on = column_settings(&plain, Extras::Finish)
-            .resolve(Task::PushT)
-            .unwrap();
-        assert_eq!((on.ipso.policy_variants, on.ipso.variant_std), (8, 10.0));
-        assert_eq!(
-            (on.ipso.w_goal, on.ipso.sample_pick),
-            (0.005, SamplePick::Finish)
-        );
-        assert!(on.swept_agent);
-        // The same settings as the shipped methods file, so its runs resume here.
-        assert_eq!(shipped_file("pusht_finish"), on);
-        let wide = column_settings(&plain, Extras::Finish16)
-            .resolve(Task::PushT)
-            .unwrap();
-        assert_eq!(shipped_file("pusht_finish16"), wide);
-        assert_eq!((on.ipso.policy_samples, wide.ipso.policy_samples), (8, 16));
-        assert_eq!(
-            (wide.ipso.sample_pick, wide.ipso.policy_variants),
-            (SamplePick::Finish, 8)
-        );
-        let off = column_settings(&plain, Extras::None)
-            .resolve(Task::PushT)
-            .unwrap();
-        assert_eq!((off.ipso.policy_variants, off.ipso.w_goal), (0, 0.0));
-        assert!(!off.swept_agent);
-        let given = MethodArgs {
-            variant_std: Some(5.0),
-            sample_pick: Some(SamplePick::Goal),
-            ..Default::default()
-        };
-        let mixed = column_settings(&given, Extras::Finish)
-            .resolve(Task::PushT)
-            .unwrap();
-        assert_eq!(
-            (mixed.ipso.policy_variants, mixed.ipso.variant_std),
-            (8, 5.0)
-        );
-        assert_eq!(mixed.ipso.sample_pick, SamplePick::Goal);
-        // Every column writes to its own directory.
+    fn every_column_has_its_own_directory_and_the_plus_columns_their_preset() {
         let mut dirs: Vec<String> = COLUMNS.iter().map(Column::dir).collect();
         dirs.sort();
         dirs.dedup();
         assert_eq!(dirs.len(), COLUMNS.len());
         assert_eq!(COLUMNS[2].dir(), "ipso-full-sampled");
-        assert_eq!(COLUMNS[10].dir(), "ipso-finish-weak-sampled");
-        assert_eq!(COLUMNS[12].dir(), "ipso-finish-own_data+full-sampled");
-        assert_eq!(COLUMNS[13].dir(), "ipso-finish16-own_data+full-sampled");
+        assert_eq!(COLUMNS[10].dir(), "ipso-plus-weak-sampled");
+        assert_eq!(COLUMNS[12].dir(), "ipso-plus-own_data+full-sampled");
+        assert_eq!(COLUMNS[13].dir(), "ipso-plus16-own_data+full-sampled");
+        for c in &COLUMNS {
+            let s = MethodArgs {
+                preset: c.extras.preset(),
+                ..Default::default()
+            }
+            .resolve(Task::PushT)
+            .unwrap();
+            // A column is an extension exactly when it names a preset, and then says so.
+            assert_eq!(
+                s.extensions().is_empty(),
+                c.extras == Extras::None,
+                "{}",
+                c.name
+            );
+            assert_eq!(c.name.starts_with("IPSO+"), c.extras != Extras::None);
+        }
     }
 }

@@ -23,6 +23,10 @@ pub struct TrainArgs {
     /// Override the config's output directory.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Override a config key by its dotted name (repeatable), e.g. `--set train.lr=3e-4`;
+    /// checked like the file, and recorded in the run's provenance.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 /// A training config file: where to write, what data, how to train.
@@ -37,18 +41,26 @@ pub struct TrainFile {
     pub train: TrainConfig,
 }
 
-/// Read and parse a training config.
-pub fn read_train_file(path: &std::path::Path) -> Result<(TrainFile, String)> {
-    let text = std::fs::read_to_string(path)
+/// Read and parse a training config, with `sets` (`KEY=VALUE`, dotted keys) laid over it;
+/// returns the config and its text as used (the file's, plus a comment per override).
+pub fn read_train_file(path: &std::path::Path, sets: &[String]) -> Result<(TrainFile, String)> {
+    let mut text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read config {}", path.display()))?;
-    let file: TrainFile =
+    let mut doc: toml::Value =
         toml::from_str(&text).with_context(|| format!("invalid config {}", path.display()))?;
+    for s in sets {
+        super::overrides::apply(&mut doc, &super::overrides::parse(s)?)?;
+        TrainFile::deserialize(doc.clone()).with_context(|| format!("--set {s}"))?;
+        text.push_str(&format!("\n# --set {s}\n"));
+    }
+    let file = TrainFile::deserialize(doc)
+        .with_context(|| format!("invalid config {}", path.display()))?;
     Ok((file, text))
 }
 
 /// Train a policy.
 pub fn run(a: TrainArgs) -> Result<()> {
-    let (file, text) = read_train_file(&a.config)?;
+    let (file, text) = read_train_file(&a.config, &a.set)?;
     let out = a.out.clone().unwrap_or(file.out.clone());
     let episodes = load_episodes(&file.data)?;
     let extra = match episodes.training_only {
@@ -65,6 +77,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let provenance = serde_json::json!({
         "config_file": a.config.display().to_string(),
         "config": text,
+        "overrides": a.set,
         "data": file.data,
         "episodes": episodes.num_episodes(),
         "steps": episodes.len(),
@@ -114,18 +127,41 @@ mod tests {
                 name.contains("_policy") && name.ends_with(".toml")
             })
             .collect();
-        for shipped in ["maze_policy.toml", "pusht_policy.toml"] {
+        for shipped in ["maze_policy_fourier.toml", "pusht_policy.toml"] {
             assert!(
                 files.iter().any(|p| p.ends_with(shipped)),
                 "{shipped} in {files:?}"
             );
         }
         for path in &files {
-            let (file, _) = read_train_file(path).unwrap_or_else(|e| panic!("{e:#}"));
+            let (file, _) = read_train_file(path, &[]).unwrap_or_else(|e| panic!("{e:#}"));
             file.train
                 .validate()
                 .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             assert!(file.train.steps > 0, "{}", path.display());
         }
+    }
+
+    #[test]
+    fn set_overrides_a_config_key_and_a_misspelt_one_is_named() {
+        let path = PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/pusht_policy.toml"
+        ));
+        let (plain, _) = read_train_file(&path, &[]).unwrap();
+        let sets = [
+            "train.optim.lr=3e-4".to_string(),
+            "train.steps=7".to_string(),
+        ];
+        let (file, text) = read_train_file(&path, &sets).unwrap();
+        assert_eq!((file.train.optim.lr, file.train.steps), (3e-4, 7));
+        assert_ne!(plain.train.optim.lr, 3e-4);
+        assert!(text.ends_with("# --set train.steps=7\n"), "{text}");
+        let err = read_train_file(&path, &["train.lrr=1".to_string()]).unwrap_err();
+        let msg = format!("{err:#}");
+        assert!(
+            msg.contains("--set train.lrr=1") && msg.contains("lrr"),
+            "{msg}"
+        );
     }
 }

@@ -96,6 +96,23 @@ impl MazeObs {
 }
 
 /// The maze task: a point agent moving by bounded displacements among walls and obstacles.
+///
+/// ```
+/// use ipso_envs::Env;
+/// use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams};
+///
+/// let mut env = MazeEnv::new(MazeLayout::large(), MazeParams::default())?;
+/// env.reset_to_cells((1, 1), (1, 3))?;
+/// env.add_obstacle((3, 1))?; // a new obstacle the policy never saw
+/// // Steps of 0.2 cells to the right: the goal (within half a cell) is reached on the 8th.
+/// let steps = (1..=20).find(|_| {
+///     let step = env.step(&[0.0, 0.2]);
+///     assert!(step.violation.is_none());
+///     step.success
+/// });
+/// assert_eq!(steps, Some(8));
+/// # Ok::<(), ipso_envs::maze::MazeError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct MazeEnv {
     layout: MazeLayout,

@@ -43,6 +43,20 @@ pub struct PushTObs {
 }
 
 /// The PushT task (see `spec/pusht.md`); deterministic for a seed.
+///
+/// ```
+/// use ipso_envs::Env;
+/// use ipso_envs::pusht::{PushT, PushTParams};
+///
+/// let mut env = PushT::new(PushTParams::default());
+/// let first = env.try_reset(100_000)?; // the reference's first evaluation seed
+/// assert_eq!(env.try_reset(100_000)?.state, first.state, "same seed, same start");
+/// // Actions are target positions of the agent (pixels); the agent is driven towards them.
+/// let step = env.step(&[first.state[0] + 10.0, first.state[1]]);
+/// assert!(step.obs.state[0] > first.state[0]);
+/// assert!((0.0..=1.0).contains(&step.obs.coverage));
+/// # Ok::<(), ipso_envs::pusht::PushTError>(())
+/// ```
 pub struct PushT {
     /// Task parameters.
     params: PushTParams,

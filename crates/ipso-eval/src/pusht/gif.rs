@@ -16,25 +16,49 @@ pub fn write_gif(
     scenes: &[SceneState],
     path: &Path,
 ) -> std::io::Result<()> {
+    write_gif_side_by_side(params, goal, obstacles, &[scenes], path)
+}
+
+/// Write several runs of one scene side by side, left to right, as one GIF: frame k shows
+/// step k of every run, a run that ended sooner holding its last frame.
+pub fn write_gif_side_by_side(
+    params: &PushTParams,
+    goal: Pose,
+    obstacles: &[Obstacle],
+    runs: &[&[SceneState]],
+    path: &Path,
+) -> std::io::Result<()> {
     let n = params.world_size as usize;
     let half = n / 2;
-    let frames: Vec<Frame> = scenes
-        .iter()
-        .map(|s| {
-            let rgb = render_frame(&Scene {
-                params,
-                agent: s.agent,
-                block: s.block,
-                goal,
-                obstacles,
-                action: s.action,
-            });
-            let mut img = RgbaImage::new(half as u32, half as u32);
-            for y in 0..half {
-                for x in 0..half {
-                    let i = ((2 * y) * n + 2 * x) * 3;
-                    let px = image::Rgba([rgb[i], rgb[i + 1], rgb[i + 2], 255]);
-                    img.put_pixel(x as u32, y as u32, px);
+    let frame_of = |s: &SceneState| {
+        render_frame(&Scene {
+            params,
+            agent: s.agent,
+            block: s.block,
+            goal,
+            obstacles,
+            action: s.action,
+        })
+    };
+    let len = runs.iter().map(|r| r.len()).max().unwrap_or(0);
+    let gap = if runs.len() > 1 { 4 } else { 0 };
+    let width = runs.len() * half + gap * runs.len().saturating_sub(1);
+    let frames: Vec<Frame> = (0..len)
+        .map(|k| {
+            let mut img =
+                RgbaImage::from_pixel(width as u32, half as u32, image::Rgba([255, 255, 255, 255]));
+            for (r, run) in runs.iter().enumerate() {
+                let Some(scene) = run.get(k).or(run.last()) else {
+                    continue;
+                };
+                let rgb = frame_of(scene);
+                let left = r * (half + gap);
+                for y in 0..half {
+                    for x in 0..half {
+                        let i = ((2 * y) * n + 2 * x) * 3;
+                        let px = image::Rgba([rgb[i], rgb[i + 1], rgb[i + 2], 255]);
+                        img.put_pixel((left + x) as u32, y as u32, px);
+                    }
                 }
             }
             Frame::from_parts(img, 0, 0, Delay::from_numer_denom_ms(100, 1))

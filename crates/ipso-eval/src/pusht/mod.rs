@@ -6,7 +6,7 @@ mod runner;
 mod score;
 mod trials;
 
-pub use gif::write_gif;
+pub use gif::{write_gif, write_gif_side_by_side};
 pub use runner::{
     PushTRunOptions, PushTTrace, PushTTrialRecord, SceneState, recorded_episode, run_pusht_trial,
 };

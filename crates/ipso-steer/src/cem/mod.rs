@@ -1,17 +1,10 @@
 //! The Cross-Entropy Method over flat action sequences: sample a population around a mean,
 //! score it, refit the per-dimension Gaussian to the elites (with a floor on the spread),
-//! repeat; the first population may include given elite sequences. The sampling noise may be
-//! smoothed in time (`smooth`), so that candidates stay trajectory-like. Optionally
-//! (`local_std`) the later populations are drawn around each elite instead of around one
-//! mean: the elites are carried over and perturbed, so modes of a multi-modal cost are
-//! refined apart rather than averaged.
+//! repeat; the first population may include given elite sequences.
 
 use rand::Rng;
+use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
-
-mod noise;
-
-use noise::candidate_noise;
 
 /// CEM settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,18 +22,6 @@ pub struct CemConfig {
     pub lower: f64,
     /// Upper action bound.
     pub upper: f64,
-    /// Half-width r (in time steps) of the moving average applied to each candidate's sampling
-    /// noise along time, rescaled to unit variance; 0 (default): white noise, the standard CEM.
-    /// Not written when 0, so records of runs made before the option existed still match.
-    #[serde(skip_serializing_if = "crate::is_zero")]
-    pub smooth: usize,
-    /// Elite-centred refinement: after the first population, every iteration re-scores the
-    /// elites and fills the rest of the population with copies of them perturbed by noise of
-    /// this standard deviation (smoothed like the Gaussian's, `smooth`); the next elites are
-    /// the best of both. 0 (default): off, every population is drawn from the refitted
-    /// Gaussian. Not written when 0.
-    #[serde(skip_serializing_if = "crate::is_zero_f64")]
-    pub local_std: f64,
 }
 
 impl Default for CemConfig {
@@ -52,8 +33,6 @@ impl Default for CemConfig {
             min_std: 0.05,
             lower: -1.0,
             upper: 1.0,
-            smooth: 0,
-            local_std: 0.0,
         }
     }
 }
@@ -73,11 +52,6 @@ impl CemConfig {
             self.min_std.is_finite() && self.min_std >= 0.0,
             "cem.min_std",
             "must be finite and >= 0",
-        )?;
-        check(
-            self.local_std.is_finite() && self.local_std >= 0.0,
-            "cem.local_std",
-            "must be finite and >= 0 (0: off)",
         )?;
         check(
             self.lower.is_finite() && self.upper.is_finite() && self.lower < self.upper,
@@ -122,11 +96,9 @@ pub fn fit_gaussian<S: AsRef<[f32]>>(elites: &[S], min_std: f64) -> (Vec<f64>, V
 }
 
 /// Minimise `score` (a batch of N flat candidates of width `mean.len()` → N costs) starting
-/// from `mean`/`std`; `seeds` are scored as part of the first population. `step_width` is the
-/// number of values per time step (the action dimension), used by `cfg.smooth`.
+/// from `mean`/`std`; `seeds` are scored as part of the first population.
 pub fn cem_optimize(
     cfg: &CemConfig,
-    step_width: usize,
     mut mean: Vec<f64>,
     mut std: Vec<f64>,
     seeds: &[Vec<f32>],
@@ -139,9 +111,6 @@ pub fn cem_optimize(
     let (mut best_iteration, mut best_is_seed) = (0, false);
     let mut history = Vec::with_capacity(cfg.iterations);
     let clamp = |v: f64| v.clamp(cfg.lower, cfg.upper) as f32;
-    // The last iteration's elites (and which are seeds): the Gaussian is fitted to them, and
-    // the elite-centred mode carries them into the next population.
-    let mut parents: Vec<(Vec<f32>, bool)> = Vec::new();
     for it in 0..cfg.iterations.max(1) {
         let mut pop: Vec<f32> = Vec::with_capacity(cfg.population * d);
         let mut is_seed = Vec::with_capacity(cfg.population);
@@ -151,24 +120,10 @@ pub fn cem_optimize(
                 is_seed.push(true);
             }
         }
-        let local = it > 0 && cfg.local_std > 0.0;
-        if local {
-            for (p, seed) in &parents {
-                pop.extend_from_slice(p);
-                is_seed.push(*seed);
-            }
-        }
-        let mut child = 0;
         while pop.len() < cfg.population * d {
-            let z = candidate_noise(d, step_width, cfg.smooth, rng);
-            if local {
-                let parent = &parents[child % parents.len()].0;
-                pop.extend((0..d).map(|j| clamp(parent[j] as f64 + cfg.local_std * z[j])));
-            } else {
-                pop.extend((0..d).map(|j| clamp(mean[j] + std[j] * z[j])));
-            }
+            let z: Vec<f64> = (0..d).map(|_| rng.sample(StandardNormal)).collect();
+            pop.extend((0..d).map(|j| clamp(mean[j] + std[j] * z[j])));
             is_seed.push(false);
-            child += 1;
         }
         let costs = score(&pop);
         let mut order: Vec<usize> = (0..costs.len()).collect();
@@ -182,11 +137,10 @@ pub fn cem_optimize(
             best_is_seed = is_seed[order[0]];
         }
         history.push(best.0);
-        parents = order[..n_elite.min(order.len())]
+        let elites: Vec<&[f32]> = order[..n_elite.min(order.len())]
             .iter()
-            .map(|&e| (pop[e * d..(e + 1) * d].to_vec(), is_seed[e]))
+            .map(|&e| &pop[e * d..(e + 1) * d])
             .collect();
-        let elites: Vec<&[f32]> = parents.iter().map(|(p, _)| p.as_slice()).collect();
         (mean, std) = fit_gaussian(&elites, cfg.min_std);
     }
     CemResult {
@@ -217,7 +171,6 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let r = cem_optimize(
             &cfg,
-            1,
             vec![0.0; 4],
             vec![0.5; 4],
             &[],
@@ -251,7 +204,6 @@ mod tests {
         // The only good candidate is the seed; the score also checks the bounds.
         let r = cem_optimize(
             &cfg,
-            2,
             vec![0.0; 2],
             vec![5.0; 2],
             &[vec![0.9, -0.9]],
@@ -267,95 +219,5 @@ mod tests {
         assert_eq!(r.best_cost, 0.0);
         assert!(r.best_is_seed);
         assert_eq!(r.best_iteration, 0);
-    }
-
-    /// Two equal wells at ±(0.6, 0.6): the cost of a 2-vector is its squared distance to the
-    /// nearer well.
-    fn two_wells(pop: &[f32]) -> Vec<f64> {
-        pop.chunks_exact(2)
-            .map(|c| {
-                let d = |w: f32| ((c[0] - w).powi(2) + (c[1] - w).powi(2)) as f64;
-                d(0.6).min(d(-0.6))
-            })
-            .collect()
-    }
-
-    #[test]
-    fn elite_centred_refinement_stays_in_a_well_where_one_gaussian_sits_between_them() {
-        let cfg = CemConfig {
-            population: 64,
-            elites: 8,
-            iterations: 6,
-            min_std: 1e-3,
-            ..CemConfig::default()
-        };
-        // Seeds in both wells (slightly off their centres) start the search; the Gaussian is
-        // fitted to them, so it straddles both.
-        let seeds: Vec<Vec<f32>> = (0..8)
-            .map(|k| {
-                let w = if k % 2 == 0 { 0.5 } else { -0.5 };
-                vec![w + 0.01 * k as f32, w - 0.01 * k as f32]
-            })
-            .collect();
-        let (mean, std) = fit_gaussian(&seeds, cfg.min_std);
-        assert!(mean.iter().all(|m| m.abs() < 0.05), "{mean:?}");
-        let run = |cfg: &CemConfig| {
-            let mut rng = ChaCha8Rng::seed_from_u64(4);
-            cem_optimize(
-                cfg,
-                2,
-                mean.clone(),
-                std.clone(),
-                &seeds,
-                two_wells,
-                &mut rng,
-            )
-        };
-        let local = run(&CemConfig {
-            local_std: 0.05,
-            ..cfg.clone()
-        });
-        // Refining around the elites gets well inside a well (the seeds start 0.1+ away).
-        assert!(local.best_cost < 2e-3, "elite-centred: {}", local.best_cost);
-        assert!(!local.best_is_seed && local.best_iteration > 0);
-        assert!(local.history.windows(2).all(|w| w[1] <= w[0]));
-        // The plain Gaussian's later populations are drawn around the mean of both wells.
-        let plain = run(&cfg);
-        assert!(
-            local.best_cost < plain.best_cost,
-            "{} vs {}",
-            local.best_cost,
-            plain.best_cost
-        );
-    }
-
-    #[test]
-    fn elite_centred_refinement_keeps_a_seed_that_cannot_be_improved() {
-        // The seed is the exact minimum; perturbed copies are all worse, and the carried-over
-        // seed stays the best and is still known to be a seed.
-        let cfg = CemConfig {
-            population: 16,
-            elites: 2,
-            iterations: 4,
-            local_std: 0.1,
-            ..CemConfig::default()
-        };
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let r = cem_optimize(
-            &cfg,
-            2,
-            vec![0.0; 2],
-            vec![0.5; 2],
-            &[vec![0.6, 0.6]],
-            two_wells,
-            &mut rng,
-        );
-        assert_eq!(r.best, vec![0.6, 0.6]);
-        assert!(r.best_is_seed && r.best_iteration == 0);
-        let bad = CemConfig {
-            local_std: f64::NAN,
-            ..cfg
-        };
-        assert!(bad.validate().unwrap_err().contains("cem.local_std"));
     }
 }

@@ -9,10 +9,7 @@
 //! (the last predicted step's mean block-keypoint distance to them), which IPSO's `w_goal` and
 //! goal pick use; given the goal pose, the predicted finish (the first predicted step past the
 //! success coverage), which the finish pick uses. Predictions start from the planning state
-//! with the first executed step (index `from` of each sequence), as in [`crate::maze`]. The
-//! redirected observations live in `redirect.rs`.
-
-mod redirect;
+//! with the first executed step (index `from` of each sequence), as in [`crate::maze`].
 
 use crate::maze::EnvCost;
 use ipso_dynamics::DynamicsModel;
@@ -46,11 +43,6 @@ pub struct PushTObstacleCost<D> {
     /// positions: the environment checks contact after every substep, so a disc passing the
     /// obstacle between two steps touches it.
     pub swept: bool,
-    /// Extra clearance demanded of the predicted T only, px (0: none), capped at the block's
-    /// current clearance (in [`Self::evaluate`]; a block nearer the obstacle than this may stay
-    /// there but not come closer): the agent's predicted path is exact with `exact_agent`
-    /// models, the block's is not, and the obstacle contacts left are the block's.
-    pub block_safety: f64,
     /// More planning models whose predictions G also checks (an ensemble's other members): a
     /// sequence's violations and margin are the largest any model predicts; the goal terms
     /// and the finish stay `dynamics`'. Empty: `dynamics` alone.
@@ -58,7 +50,7 @@ pub struct PushTObstacleCost<D> {
 }
 
 /// Clearances of one predicted step to one obstacle: (agent disc, block T), px (negative =
-/// overlapping), the block's less `block_extra`. With `prev` (the agent's position before
+/// overlapping). With `prev` (the agent's position before
 /// this step) the agent's is the clearance of its whole step, from `prev` to `agent`.
 fn clearances(
     o: &Obstacle,
@@ -66,7 +58,6 @@ fn clearances(
     agent: [f64; 2],
     prev: Option<[f64; 2]>,
     agent_radius: f64,
-    block_extra: f64,
 ) -> (f64, f64) {
     let agent_clearance = match prev {
         Some(p) => o.segment_signed_distance(p, agent),
@@ -74,7 +65,7 @@ fn clearances(
     };
     (
         agent_clearance - agent_radius,
-        t_signed_distance(o.center, pose) - o.radius - block_extra,
+        t_signed_distance(o.center, pose) - o.radius,
     )
 }
 
@@ -90,21 +81,19 @@ pub fn keypoint_distance(obs: &[f64], goal: &[[f64; 2]; 9]) -> f64 {
 
 impl<D: DynamicsModel> PushTObstacleCost<D> {
     /// Costs of predicted keypoint observations (N, H, 20), one per sequence, checked at the
-    /// predicted steps (with the whole `block_safety`: no current block to cap it).
+    /// predicted steps.
     pub fn cost_of_predictions(&self, predicted: &[f64], horizon: usize) -> Vec<EnvCost> {
-        let extra = vec![self.block_safety; self.obstacles.len()];
-        self.cost_of_paths(None, &extra, predicted, horizon, true)
+        self.cost_of_paths(None, predicted, horizon, true)
     }
 
     /// As [`Self::cost_of_predictions`]; with `start` (the agent's position before the first
     /// predicted step) the agent disc is checked along each step's segment ([`Self::swept`]);
-    /// `block_extra[i]`: the extra clearance demanded of the T from obstacle i. Without
+    /// Without
     /// `progress` the goal distance and the finish are left out (an ensemble checker's
     /// predictions only count for G).
     fn cost_of_paths(
         &self,
         start: Option<[f64; 2]>,
-        block_extra: &[f64],
         predicted: &[f64],
         horizon: usize,
         progress: bool,
@@ -125,8 +114,8 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
                     {
                         c.finish = Some(step);
                     }
-                    for (o, &extra) in self.obstacles.iter().zip(block_extra) {
-                        let (da, db) = clearances(o, &pose, agent, prev, self.agent_radius, extra);
+                    for o in &self.obstacles {
+                        let (da, db) = clearances(o, &pose, agent, prev, self.agent_radius);
                         touched |= da < 0.0 || db < 0.0;
                         c.margin += (self.margin - da.min(db)).max(0.0);
                     }
@@ -171,26 +160,12 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
         self.dynamics.predict(state, &tail, h, &mut pred);
         let full = state.len() >= 2 * KEYPOINT_OBS_DIM;
         let start = (self.swept && full).then(|| agent_of(state).0);
-        // The block's current pose caps the block safety; fitted only when there is one.
-        let now = (full && self.block_safety > 0.0)
-            .then(|| pose_from_obs(&state[KEYPOINT_OBS_DIM..2 * KEYPOINT_OBS_DIM]).0);
-        let extra: Vec<f64> = self
-            .obstacles
-            .iter()
-            .map(|o| match &now {
-                Some(pose) => {
-                    let clear = t_signed_distance(o.center, pose) - o.radius;
-                    self.block_safety.min(clear.max(0.0))
-                }
-                None => self.block_safety,
-            })
-            .collect();
-        let mut costs = self.cost_of_paths(start, &extra, &pred, h, true);
+        let mut costs = self.cost_of_paths(start, &pred, h, true);
         for m in &self.checkers {
             m.predict(state, &tail, h, &mut pred);
             for (c, o) in costs
                 .iter_mut()
-                .zip(self.cost_of_paths(start, &extra, &pred, h, false))
+                .zip(self.cost_of_paths(start, &pred, h, false))
             {
                 c.violations = c.violations.max(o.violations);
                 c.margin = c.margin.max(o.margin);
@@ -222,42 +197,8 @@ impl<D: DynamicsModel + Send + Sync> crate::cost::TaskCost for PushTObstacleCost
         crate::cost::radial_targets(agent_of(plan_state).0, spec, horizon, rng)
     }
 
-    fn redirects(&self) -> bool {
-        true
-    }
-
     fn has_goal(&self) -> bool {
         self.goal.is_some()
-    }
-
-    /// Every keypoint and the agent shifted by one offset per history, at the given distances
-    /// in directions spread over the circle (the `redirect` module).
-    fn redirected_observations(
-        &self,
-        obs_history: &[f32],
-        _plan_state: &[f64],
-        count: usize,
-        distances: &[f64],
-        rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> Vec<f32> {
-        redirect::redirected_histories(obs_history, count, distances, rng)
-    }
-
-    /// The real history shifted by the chosen redirect's offset, for as many replans as the
-    /// controller allows: the goal the shifted policy pushes towards is not known to the
-    /// planner, so there is no "reached" test.
-    fn keep_target(
-        &self,
-        obs_history: &[f32],
-        _plan_state: &[f64],
-        redirected: &[f32],
-        made_from: &[f32],
-    ) -> Option<Vec<f32>> {
-        redirect::kept_history(obs_history, redirected, made_from)
-    }
-
-    fn unredirect(&self, obs_history: &[f32], redirected: &[f32], seq: &mut [f32]) {
-        redirect::shift_back(obs_history, redirected, seq);
     }
 }
 

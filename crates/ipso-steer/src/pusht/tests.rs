@@ -20,7 +20,6 @@ fn cost<D>(dynamics: D, center: [f64; 2]) -> PushTObstacleCost<D> {
         goal: None,
         finish: None,
         swept: false,
-        block_safety: 0.0,
         checkers: Vec::new(),
     }
 }
@@ -216,39 +215,6 @@ fn block_overlapping_the_obstacle_is_counted() {
     let r = c.evaluate(&state(), &[300.0; 6], 3, 0);
     assert_eq!(r[0].violations, 0.0);
     assert!((r[0].margin - 6.0).abs() < 1e-9, "{:?}", r[0]);
-    // A block safety of 9 px is capped at the block's current 8 px: a resting block stays
-    // free, its margin counted from the demanded clearance (10 − (8 − 8) per step).
-    let with = |d, safety| PushTObstacleCost {
-        block_safety: safety,
-        ..cost(d, [133.0, 150.0])
-    };
-    let r = with(Scripted(|_, _, _| {}), 9.0).evaluate(&state(), &[300.0; 6], 3, 0);
-    assert_eq!(r[0].violations, 0.0);
-    assert!((r[0].margin - 30.0).abs() < 1e-9, "{:?}", r[0]);
-    // A block creeping 1, 2, 3 px towards it (clearances 7, 6, 5) comes closer than that:
-    // each step counts (margin 10 + 1, 10 + 2, 10 + 3) ...
-    let r = with(CREEP, 9.0).evaluate(&state(), &[300.0; 6], 3, 0);
-    assert_eq!(r[0].violations, 3.0);
-    assert!((r[0].margin - 36.0).abs() < 1e-9, "{:?}", r[0]);
-    // ... but not below 2.5 px of safety (4.5, 3.5, 2.5 left), nor without one.
-    for (safety, margin) in [(2.5, 5.5 + 6.5 + 7.5), (0.0, 3.0 + 4.0 + 5.0)] {
-        let r = with(CREEP, safety).evaluate(&state(), &[300.0; 6], 3, 0);
-        assert_eq!(r[0].violations, 0.0, "safety {safety}");
-        assert!((r[0].margin - margin).abs() < 1e-9, "{:?}", r[0]);
-    }
-    // Predictions alone (no current block to cap it) demand the whole 9 px.
-    let now = &state()[KEYPOINT_OBS_DIM..2 * KEYPOINT_OBS_DIM];
-    let r = with(Scripted(|_, _, _| {}), 9.0).cost_of_predictions(now, 1);
-    assert_eq!(r[0].violations, 1.0);
-    assert!((r[0].margin - 11.0).abs() < 1e-9, "{:?}", r[0]);
-    // The agent's clearance is not the block's: the agent 30 px from the disc's rim (more
-    // than its 15 px radius, less than 15 + 20) stays free with any block safety.
-    let agent_side = PushTObstacleCost {
-        block_safety: 20.0,
-        ..cost(NoMotion, [350.0, 300.0])
-    };
-    let r = agent_side.evaluate(&state(), &[300.0; 6], 3, 0);
-    assert_eq!(r[0].violations, 0.0);
 }
 
 #[test]

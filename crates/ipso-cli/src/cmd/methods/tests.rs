@@ -1,178 +1,170 @@
-//! Tests of the method settings: files, overrides and refusals.
+//! Tests of the method settings: files, presets, overrides and refusals.
 
 use super::*;
+use ipso_steer::extensions::PickKind;
 
-#[test]
-fn files_and_overrides_resolve_and_bad_values_are_named() {
+/// A methods file in a fresh temporary folder.
+fn file(name: &str, text: &str) -> String {
     let dir = std::env::temp_dir().join(format!("ipso-methods-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let good = dir.join("good.toml");
-    std::fs::write(
-        &good,
-        "phr_samples = 4\nsafety = 5.0\n[ipso]\nw_align = 20.0\nsample_pick = \"medoid\"\nfree_draws = true\nswitch_steps = 6\n[ipso.cem]\niterations = 3\nlocal_std = 0.02\n",
-    )
-    .unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+#[test]
+fn files_sets_and_flags_resolve_in_order_and_bad_values_are_named() {
+    let good = file(
+        "good.toml",
+        "phr_samples = 4\n[ipso]\nw_align = 20.0\n[ipso.cem]\niterations = 3\n[ipso.extensions]\nredirected_samples = 16\n",
+    );
     let args = MethodArgs {
-        methods: Some(good),
+        methods: Some(good.clone()),
+        set: vec![
+            "ipso.cem.iterations=4".into(),
+            "ipso.extensions.commit_replans=3".into(),
+            "ipso.w_align = 30".into(),
+        ],
         t_hat: Some(0.05),
-        project_level: Some(0.4),
-        redirected_samples: Some(16),
-        commit_replans: Some(3),
-        ipso_action_steps: Some(4),
-        w_goal: Some(0.01),
-        sample_pick: Some(parse_sample_pick("goal").unwrap()),
-        policy_samples: Some(16),
+        w_align: Some(40.0),
         ..Default::default()
     };
     let m = args.resolve(Task::Maze).unwrap();
-    assert_eq!((m.phr_samples, m.safety), (4, 5.0));
-    assert_eq!(m.ipso.sample_pick, SamplePick::Goal, "the override wins");
-    assert!(
-        parse_sample_pick("best")
-            .unwrap_err()
-            .contains("first, aligned")
-    );
-    assert_eq!((m.ipso.free_draws, m.ipso.switch_steps), (true, 6));
-    assert_eq!(m.ipso.w_align, 20.0);
-    assert_eq!((m.ipso.cem.iterations, m.ipso.cem.local_std), (3, 0.02));
+    assert_eq!(m.phr_samples, 4);
+    assert_eq!(m.ipso.cem.iterations, 4, "--set wins over the file");
+    assert_eq!(m.ipso.w_align, 40.0, "the flag wins over --set");
     assert_eq!(m.ipso.cem.population, 256, "unset keys keep their defaults");
     assert_eq!(m.ipso.alignment.noise_level, 0.05);
+    let ext = &m.ipso.extensions;
+    assert_eq!((ext.redirected_samples, ext.commit_replans), (16, 3));
     assert_eq!(
-        (m.ipso.project_level, m.ipso.project_plan_level),
-        (0.4, 0.0)
+        m.extensions(),
+        ["redirected_samples", "commit_replans"],
+        "what the table marks"
     );
-    assert_eq!((m.ipso.redirected_samples, m.ipso.commit_replans), (16, 3));
-    assert_eq!(m.ipso.action_steps, 4);
-    assert_eq!(m.ipso.w_goal, 0.01);
-    assert_eq!(m.ipso.policy_samples, 16, "default 8");
-    // PushT's redirects need distances in pixels, not the maze's default cells.
-    let cells = MethodArgs {
-        redirected_samples: Some(8),
-        ..Default::default()
-    };
-    let err = cells.resolve(Task::PushT).unwrap_err().to_string();
-    assert!(err.contains("ipso.redirect_distances"), "{err}");
-    assert!(cells.resolve(Task::Maze).is_ok());
-    // The swept agent check is PushT's: the maze's G is swept already.
-    let swept = dir.join("swept.toml");
-    std::fs::write(&swept, "swept_agent = true\n").unwrap();
-    let swept = MethodArgs {
-        methods: Some(swept),
-        ..Default::default()
-    };
-    assert!(swept.resolve(Task::PushT).unwrap().swept_agent);
-    let err = swept.resolve(Task::Maze).unwrap_err().to_string();
-    assert!(err.contains("swept_agent"), "{err}");
-    // So is the block safety; a negative one is refused.
-    for (text, task, want) in [
-        ("block_safety = 4.0\n", Task::PushT, None),
-        ("block_safety = 4.0\n", Task::Maze, Some("PushT only")),
-        ("block_safety = -1.0\n", Task::PushT, Some(">= 0")),
-    ] {
-        let f = dir.join("block.toml");
-        std::fs::write(&f, text).unwrap();
-        let got = MethodArgs {
-            methods: Some(f),
-            ..Default::default()
-        }
-        .resolve(task);
-        match want {
-            None => assert_eq!(got.unwrap().block_safety, 4.0),
-            Some(w) => {
-                let err = got.unwrap_err().to_string();
-                assert!(err.contains("block_safety") && err.contains(w), "{err}");
-            }
-        }
-    }
     // Another task keeps its own defaults under the same file.
     let p = MethodArgs {
-        methods: args.methods.clone(),
+        methods: Some(good),
         ..Default::default()
     }
     .resolve(Task::PushT)
     .unwrap();
     assert_eq!((p.margin, p.ipso.w_align), (10.0, 20.0));
-    assert_eq!(p.ipso.sample_pick, SamplePick::Medoid, "the file's pick");
     assert_eq!(p.ipso.speeds, [8.0, 15.0]);
+    // The swept agent check is PushT's: the maze's G is swept already.
+    let swept = MethodArgs {
+        methods: Some(file("swept.toml", "swept_agent = true\n")),
+        ..Default::default()
+    };
+    assert!(swept.resolve(Task::PushT).unwrap().swept_agent);
+    let err = swept.resolve(Task::Maze).unwrap_err().to_string();
+    assert!(err.contains("swept_agent"), "{err}");
     for (text, needle) in [
         ("[ipso]\nw_algin = 1.0\n", "w_algin"),
+        ("[ipso]\nwarm_start = true\n", "warm_start"),
         ("[ipso.cem]\nelites = 0\n", "cem.elites"),
-        ("[ipso.cem]\nlocal_std = -0.1\n", "cem.local_std"),
         ("[ipso.alignment]\nnoise_level = 2.0\n", "noise_level"),
-        ("[ipso]\nproject_level = 1.5\n", "ipso.project_level"),
-        ("safety = -1.0\n", "safety"),
-        ("[ipso]\npolicy_variants = 4\n", "ipso.variant_std"),
-        ("[ipso]\nsample_pick = \"best\"\n", "sample_pick"),
         (
-            "[ipso]\nproject_plan_level = -0.1\n",
-            "ipso.project_plan_level",
+            "[ipso.extensions]\npolicy_variants = 4\n",
+            "ipso.extensions.variant_std",
         ),
         (
-            "[ipso]\nredirect_distances = [0.0]\n",
-            "ipso.redirect_distances",
+            "[ipso.extensions]\nsample_pick = \"medoid\"\n",
+            "sample_pick",
         ),
+        (
+            "[ipso.extensions]\nredirect_distances = [0.0]\n",
+            "ipso.extensions.redirect_distances",
+        ),
+        ("safety = 1.0\n", "safety"),
     ] {
-        let p = dir.join("bad.toml");
-        std::fs::write(&p, text).unwrap();
         let err = MethodArgs {
-            methods: Some(p),
+            methods: Some(file("bad.toml", text)),
             ..Default::default()
         }
         .resolve(Task::Maze)
         .unwrap_err();
-        assert!(format!("{err:#}").contains(needle), "{err:#}");
+        assert!(format!("{err:#}").contains(needle), "{text}: {err:#}");
     }
+    for (set, needle) in [
+        ("ipso.cem.itertions=3", "itertions"),
+        (
+            "ipso.cem.iterations=three",
+            "--set ipso.cem.iterations=three",
+        ),
+        ("ipso.w_align", "expected KEY=VALUE"),
+    ] {
+        let err = MethodArgs {
+            set: vec![set.into()],
+            ..Default::default()
+        }
+        .resolve(Task::Maze)
+        .unwrap_err();
+        assert!(format!("{err:#}").contains(needle), "{set}: {err:#}");
+    }
+    // Flags name themselves and their value.
     let err = MethodArgs {
         t_hat: Some(0.0),
         ..Default::default()
     }
     .resolve(Task::Maze)
     .unwrap_err();
-    assert!(format!("{err:#}").contains("noise_level"), "{err:#}");
-}
-
-#[test]
-fn options_left_off_are_not_written() {
-    // Records of runs made before these options existed must still match.
-    let text = toml::to_string(&MethodSettings::pusht()).unwrap();
-    for key in [
-        "safety",
-        "sample_pick",
-        "free_draws",
-        "switch_steps",
-        "lazy_draws",
-    ] {
-        assert!(!text.contains(key), "{key} in {text}");
+    assert!(
+        format!("{err:#}").contains("--t-hat 0: alignment.noise_level"),
+        "{err:#}"
+    );
+    let err = MethodArgs {
+        methods: Some("maze_ipso_pluss".into()),
+        ..Default::default()
     }
-    let on = MethodSettings {
-        safety: 5.0,
-        ..MethodSettings::pusht()
-    };
-    assert!(toml::to_string(&on).unwrap().contains("safety = 5.0"));
+    .resolve(Task::Maze)
+    .unwrap_err();
+    assert!(
+        format!("{err:#}").contains("not a preset (maze_ipso_plus, "),
+        "{err:#}"
+    );
 }
 
 #[test]
-fn every_shipped_methods_file_resolves_for_its_task() {
+fn every_preset_resolves_for_its_task_and_is_its_shipped_file() {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/methods");
-    let mut counts = (0, 0);
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+    let mut files: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    let names: Vec<String> = PRESETS.iter().map(|(n, _)| format!("{n}.toml")).collect();
+    assert_eq!(files, names, "configs/methods holds exactly the presets");
+    for (name, _) in PRESETS {
         let task = if name.starts_with("maze_") {
-            counts.0 += 1;
             Task::Maze
-        } else if name.starts_with("pusht_") {
-            counts.1 += 1;
-            Task::PushT
         } else {
-            panic!("{name}: a methods file is named after its task (maze_ or pusht_)");
+            Task::PushT
         };
-        let args = MethodArgs {
-            methods: Some(path.clone()),
+        let by_name = MethodArgs {
+            methods: Some(name.to_string()),
             ..Default::default()
-        };
-        args.resolve(task)
-            .unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        }
+        .resolve(task)
+        .unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        let by_file = MethodArgs {
+            methods: Some(format!("{dir}/{name}.toml")),
+            ..Default::default()
+        }
+        .resolve(task)
+        .unwrap();
+        assert_eq!(by_name, by_file);
+        assert!(!by_name.extensions().is_empty(), "{name} is an extension");
     }
-    assert!(counts.0 > 0 && counts.1 > 0, "{counts:?}");
+    // The PushT preset's settings, as the table's columns used them.
+    let plus = MethodArgs {
+        methods: Some("pusht_ipso_plus".into()),
+        ..Default::default()
+    }
+    .resolve(Task::PushT)
+    .unwrap();
+    let e = &plus.ipso.extensions;
+    assert_eq!((e.policy_variants, e.variant_std), (8, 10.0));
+    assert_eq!((e.w_goal, e.sample_pick), (0.005, PickKind::Finish));
+    assert!(plus.swept_agent && plus.ipso.policy_samples == 8);
 }
