@@ -11,6 +11,7 @@ pub mod schedule;
 pub mod tensors;
 pub mod train;
 pub mod unet;
+pub mod vision;
 pub mod weights;
 
 pub use policy::DiffusionPolicy;
