@@ -105,21 +105,32 @@ impl GroupNorm2d {
         st: &[f32],
         post: Post<'_>,
     ) {
-        let c = self.channels();
         let (a, b) = self.fold(st);
-        for &o in rows {
-            let res = post.residual.map(|r| &r[o..o + row_len]);
-            let row = &mut x[o..o + row_len];
-            for (j, px) in row.chunks_exact_mut(c).enumerate() {
-                for (ch, v) in px.iter_mut().enumerate() {
-                    let mut z = a[ch] * *v + b[ch];
-                    if let Some(r) = res {
-                        z += r[j * c + ch];
+        let c = self.channels();
+        avx2_or_not(|| {
+            for &o in rows {
+                let row = &mut x[o..o + row_len];
+                match post.residual {
+                    Some(r) => {
+                        let r = &r[o..o + row_len];
+                        for (px, rp) in row.chunks_exact_mut(c).zip(r.chunks_exact(c)) {
+                            for (((v, &a), &b), &r) in px.iter_mut().zip(&a).zip(&b).zip(rp) {
+                                let z = a * *v + b + r;
+                                *v = if post.relu { z.max(0.0) } else { z };
+                            }
+                        }
                     }
-                    *v = if post.relu { z.max(0.0) } else { z };
+                    None => {
+                        for px in row.chunks_exact_mut(c) {
+                            for ((v, &a), &b) in px.iter_mut().zip(&a).zip(&b) {
+                                let z = a * *v + b;
+                                *v = if post.relu { z.max(0.0) } else { z };
+                            }
+                        }
+                    }
                 }
             }
-        }
+        })
     }
 
     /// Backward of `y = post(gn(x))` for one map: `x` the input, `y` the output (for the ReLU
@@ -145,51 +156,88 @@ impl GroupNorm2d {
         let (mean, rstd) = st.split_at(g);
         let mc: Vec<f32> = (0..c).map(|ch| mean[ch / cg]).collect();
         let rc: Vec<f32> = (0..c).map(|ch| rstd[ch / cg]).collect();
-        let dz = |o: usize| -> f32 { if relu && y[o] <= 0.0 { 0.0 } else { dy[o] } };
+        // dz = ∂L/∂(gn(x) + r), the ReLU's mask applied, one row at a time.
+        let mut dz = vec![0.0f32; row_len];
+        let fill = |dz: &mut [f32], o: usize| {
+            let (d, yy) = (&dy[o..o + row_len], &y[o..o + row_len]);
+            for ((z, &d), &yv) in dz.iter_mut().zip(d).zip(yy) {
+                *z = if relu && yv <= 0.0 { 0.0 } else { d };
+            }
+        };
         // Pass 1: per-channel Σ dz and Σ dz·x̂.
         let (mut s1, mut s2) = (vec![0.0f64; c], vec![0.0f64; c]);
         let (mut r1, mut r2) = (vec![0.0f32; c], vec![0.0f32; c]);
-        for &o in rows {
-            r1.fill(0.0);
-            r2.fill(0.0);
-            for j in 0..row_len / c {
-                for ch in 0..c {
-                    let i = o + j * c + ch;
-                    let d = dz(i);
-                    r1[ch] += d;
-                    r2[ch] += d * (x[i] - mc[ch]) * rc[ch];
+        avx2_or_not(|| {
+            for &o in rows {
+                fill(&mut dz, o);
+                r1.fill(0.0);
+                r2.fill(0.0);
+                let xr = &x[o..o + row_len];
+                for (dp, xp) in dz.chunks_exact(c).zip(xr.chunks_exact(c)) {
+                    let it = r1.iter_mut().zip(r2.iter_mut()).zip(dp).zip(xp);
+                    for ((((a1, a2), &d), &xv), (&m, &r)) in it.zip(mc.iter().zip(&rc)) {
+                        *a1 += d;
+                        *a2 += d * (xv - m) * r;
+                    }
                 }
+                s1.iter_mut().zip(&r1).for_each(|(a, &v)| *a += v as f64);
+                s2.iter_mut().zip(&r2).for_each(|(a, &v)| *a += v as f64);
             }
-            s1.iter_mut().zip(&r1).for_each(|(a, &v)| *a += v as f64);
-            s2.iter_mut().zip(&r2).for_each(|(a, &v)| *a += v as f64);
-        }
+        });
         let count = ((row_len / c) * rows.len() * cg) as f64;
-        let (mut ga, mut gb) = (vec![0.0f32; g], vec![0.0f32; g]);
         for ch in 0..c {
             dgamma[ch] += s2[ch] as f32;
             dbeta[ch] += s1[ch] as f32;
         }
+        // ∂x = rstd · (γ dz − mean(γ dz) − x̂ · mean(γ dz x̂)) = p dz + q x + s per channel.
+        let (mut p, mut q, mut sh) = (vec![0.0f32; c], vec![0.0f32; c], vec![0.0f32; c]);
         for gi in 0..g {
             let chans = gi * cg..(gi + 1) * cg;
             let a: f64 = chans.clone().map(|ch| self.gamma[ch] as f64 * s1[ch]).sum();
-            let b: f64 = chans.map(|ch| self.gamma[ch] as f64 * s2[ch]).sum();
-            ga[gi] = (a / count) as f32;
-            gb[gi] = (b / count) as f32;
-        }
-        // Pass 2: ∂x = rstd · (γ dz − mean(γ dz) − x̂ · mean(γ dz x̂)).
-        for &o in rows {
-            for j in 0..row_len / c {
-                for ch in 0..c {
-                    let i = o + j * c + ch;
-                    let d = dz(i);
-                    let xh = (x[i] - mc[ch]) * rc[ch];
-                    let gi = ch / cg;
-                    dx[i] = rc[ch] * (self.gamma[ch] * d - ga[gi] - xh * gb[gi]);
-                    if let Some(r) = dres.as_deref_mut() {
-                        r[i] = d;
-                    }
-                }
+            let b: f64 = chans.clone().map(|ch| self.gamma[ch] as f64 * s2[ch]).sum();
+            let (ga, gb) = (a / count, b / count);
+            let r = rstd[gi] as f64;
+            for ch in chans {
+                p[ch] = (r * self.gamma[ch] as f64) as f32;
+                q[ch] = (-r * r * gb) as f32;
+                sh[ch] = (-r * ga + r * r * gb * mean[gi] as f64) as f32;
             }
         }
+        // Pass 2.
+        avx2_or_not(|| {
+            for &o in rows {
+                fill(&mut dz, o);
+                let (xr, dxr) = (&x[o..o + row_len], &mut dx[o..o + row_len]);
+                for ((dp, xp), dxp) in dz
+                    .chunks_exact(c)
+                    .zip(xr.chunks_exact(c))
+                    .zip(dxr.chunks_exact_mut(c))
+                {
+                    let it = dxp.iter_mut().zip(dp).zip(xp).zip(&p);
+                    for ((((v, &d), &xv), &p), (&q, &s)) in it.zip(q.iter().zip(&sh)) {
+                        *v = p * d + q * xv + s;
+                    }
+                }
+                if let Some(r) = dres.as_deref_mut() {
+                    r[o..o + row_len].copy_from_slice(&dz);
+                }
+            }
+        });
     }
+}
+
+/// Run `f`, compiled for AVX2 + FMA when the CPU has them (the loops above vectorise 8-wide).
+#[inline(always)]
+fn avx2_or_not<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        /// `f` inlined into a function compiled with AVX2 + FMA.
+        #[target_feature(enable = "avx2,fma")]
+        fn run<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        return unsafe { run(f) };
+    }
+    f()
 }

@@ -40,12 +40,17 @@ pub(crate) fn forward(
                 for iy in window(oy, xd.h) {
                     for ix in window(ox, xd.w) {
                         let o = xd.at(b, iy, ix);
-                        for ch in 0..c {
-                            let v = x[o + ch];
-                            if v > best[ch] {
-                                best[ch] = v;
-                                from[ch] = o + ch;
+                        let src = &x[o..o + c];
+                        if argmax.is_some() {
+                            let it = best.iter_mut().zip(from.iter_mut()).zip(src);
+                            for (ch, ((m, f), &v)) in it.enumerate() {
+                                if v > *m {
+                                    *m = v;
+                                    *f = o + ch;
+                                }
                             }
+                        } else {
+                            best.iter_mut().zip(src).for_each(|(m, &v)| *m = m.max(v));
                         }
                     }
                 }
