@@ -33,12 +33,12 @@ fn numeric(f: impl Fn(&[f64]) -> f64, at: &[f64], h: f64) -> Vec<f64> {
         .collect()
 }
 
-/// Largest |analytic − reference| over the tolerance 1e-3 · max |reference| + 1e-4; the check
+/// Largest |analytic − reference| over the tolerance 1e-4 · max |reference| + 1e-5; the check
 /// passes when this is ≤ 1.
 fn excess(analytic: &[f32], reference: &[f64]) -> f64 {
     assert_eq!(analytic.len(), reference.len());
     let scale = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let tol = 1e-3 * scale + 1e-4;
+    let tol = 1e-4 * scale + 1e-5;
     analytic
         .iter()
         .zip(reference)
@@ -46,12 +46,12 @@ fn excess(analytic: &[f32], reference: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Deliberately wrong versions of a gradient: one entry off by 5% of the gradient's scale,
+/// Deliberately wrong versions of a gradient: one entry off by 1% of the gradient's scale,
 /// and two entries swapped.
 fn mutants(g: &[f32]) -> Vec<Vec<f32>> {
     let scale = g.iter().fold(0.0f32, |m, v| m.max(v.abs()));
     let mut off = g.to_vec();
-    off[g.len() / 2] += 0.05 * scale;
+    off[g.len() / 2] += 0.01 * scale;
     let mut swapped = g.to_vec();
     let arg = |better: fn(f32, f32) -> bool| {
         (0..g.len()).fold(0, |b, i| if better(g[i], g[b]) { i } else { b })
@@ -64,11 +64,14 @@ fn mutants(g: &[f32]) -> Vec<Vec<f32>> {
 /// `name` passes against `reference` and each mutant fails.
 fn assert_checked(name: &str, analytic: &[f32], reference: &[f64]) {
     let e = excess(analytic, reference);
-    println!("{name}: max error / tolerance = {e:.3}");
     assert!(e <= 1.0, "{name}: analytic gradient off ({e})");
-    for (m, bad) in mutants(analytic).iter().enumerate() {
-        let e = excess(bad, reference);
-        assert!(e > 1.0, "{name}: mutant {m} not caught ({e})");
+    let caught: Vec<f64> = mutants(analytic)
+        .iter()
+        .map(|bad| excess(bad, reference))
+        .collect();
+    println!("{name}: error / tolerance {e:.1e}; mutants {caught:.1?} (> 1 = caught)");
+    for (m, e) in caught.iter().enumerate() {
+        assert!(*e > 1.0, "{name}: mutant {m} not caught ({e})");
     }
 }
 
