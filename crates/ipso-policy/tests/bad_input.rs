@@ -1,6 +1,6 @@
 //! Bad input gets a clear error, never a panic: broken weight files, missing or misshapen
 //! tensors, configs that do not match the weights, NaN/inf in data or observations, empty
-//! datasets. Also LeRobot export → re-load gives the same network.
+//! datasets. Also native (and sharded) save → load gives the same network.
 
 use burn::tensor::Device;
 use ipso_data::episodes::{EpisodeError, Episodes};
@@ -8,7 +8,7 @@ use ipso_data::normalizer::MinMaxNormalizer;
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::config::UnetConfig;
 use ipso_policy::error::PolicyError;
-use ipso_policy::lerobot::{export_lerobot, load_lerobot_policy, load_lerobot_unet};
+use ipso_policy::lerobot::load_lerobot_unet;
 use ipso_policy::policy::PolicyMeta;
 use ipso_policy::schedule::ScheduleConfig;
 use ipso_policy::tensors::read_tensor_file;
@@ -140,7 +140,7 @@ fn lerobot_style_policy() -> DiffusionPolicy {
     let device = Device::flex();
     let (spec, unet) = load_lerobot_unet(&fixture_dir(), &device).unwrap();
     assert_eq!(spec.unet, tiny());
-    assert_eq!(spec.features.iter().map(|f| f.1).sum::<usize>(), 20);
+    assert_eq!(spec.inputs.iter().map(|f| f.width()).sum::<usize>(), 20);
     let meta = PolicyMeta {
         unet: spec.unet,
         schedule: ScheduleConfig::default(),
@@ -180,22 +180,13 @@ fn bad_observations_are_rejected_at_sampling() {
 }
 
 #[test]
-fn lerobot_export_reloads_to_the_same_network() {
-    // The fixture carries no normalisation buffers: a full-policy load says so.
-    let e = load_lerobot_policy(&fixture_dir()).unwrap_err();
-    assert!(e.to_string().contains("normalize_inputs"), "{e}");
-
+fn native_and_sharded_policy_dirs_reload_to_the_same_network() {
+    // (LeRobot export and import are tested in lerobot_layouts.rs.)
     let policy = lerobot_style_policy();
     let dir = scratch("export");
-    export_lerobot(&policy, &dir).unwrap();
-    let back = load_lerobot_policy(&dir).unwrap();
-    assert_eq!(back.meta.unet, policy.meta.unet);
-    assert_eq!(back.meta.obs_normalizer, policy.meta.obs_normalizer);
-    assert_eq!(back.meta.action_normalizer, policy.meta.action_normalizer);
     let io = read_tensor_file(&fixture_dir().join("unet_io.safetensors")).unwrap();
     let (x, c, t) = (&io["sample"].1, &io["global_cond"].1, &io["timestep"].1);
-    assert_eq!(policy.predict_noise(x, t, c), back.predict_noise(x, t, c));
-    // The native format round-trips too.
+    // The native format round-trips.
     let native = dir.join("native");
     policy.save(&native).unwrap();
     let again = DiffusionPolicy::load(&native).unwrap();
