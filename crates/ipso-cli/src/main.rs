@@ -39,6 +39,12 @@ enum Command {
     /// Benchmarks (policy, pusht).
     #[command(subcommand)]
     Bench(cmd::bench::BenchCommand),
+    /// Write a policy in another layout (LeRobot 0.4).
+    #[command(subcommand)]
+    Export(cmd::lerobot::ExportCommand),
+    /// Read a policy from another layout (LeRobot) into a native policy directory.
+    #[command(subcommand)]
+    Import(cmd::lerobot::ImportCommand),
 }
 
 /// Tasks of `ipso eval`.
@@ -79,5 +85,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Replay(r) => cmd::replay::run(r),
         Command::Bench(b) => cmd::bench::run(b),
         Command::Dynamics(d) => cmd::dynamics::run(d),
+        Command::Export(c) => cmd::lerobot::run_export(c),
+        Command::Import(c) => cmd::lerobot::run_import(c),
     }
 }

@@ -10,6 +10,7 @@ pub mod demo;
 pub mod dynamics;
 pub mod eval_maze;
 pub mod eval_pusht;
+pub mod lerobot;
 pub mod methods;
 pub mod planning_model;
 pub mod pusht_methods;
