@@ -1,22 +1,13 @@
 //! The `ipso` binary answers bad input with a clear message and a non-zero exit, never a panic.
 
-use std::process::Command;
+mod common;
 
+use common::scratch;
+
+/// Run `ipso ARGS`: exit code and stderr.
 fn ipso(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ipso"))
-        .args(args)
-        .output()
-        .expect("the binary runs");
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    (out.status.code().unwrap_or(-1), stderr)
-}
-
-fn scratch(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("ipso-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    let (code, _, err) = common::ipso_in(None, args);
+    (code, err)
 }
 
 #[test]

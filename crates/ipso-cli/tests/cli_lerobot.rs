@@ -3,24 +3,14 @@
 
 use ipso_policy::tensors::read_tensor_file;
 use std::path::PathBuf;
-use std::process::Command;
 
+mod common;
+
+use common::scratch;
+
+/// Run `ipso ARGS`: exit code, stdout, stderr.
 fn ipso(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ipso"))
-        .args(args)
-        .output()
-        .expect("the binary runs");
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    (out.status.code().unwrap_or(-1), stdout, stderr)
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ipso-cli-lerobot-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::ipso_in(None, args)
 }
 
 fn fixture() -> PathBuf {

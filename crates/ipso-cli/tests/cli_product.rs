@@ -2,32 +2,13 @@
 //! failing where IPSO steers around the new obstacle, and a sharded table merged back gives the
 //! results of a single run, byte for byte.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
 
-/// The workspace root, where the default model paths resolve.
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use common::{root, scratch};
 
 /// Run `ipso ARGS` from the workspace root: exit code, stdout, stderr.
 fn ipso(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ipso"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the binary runs");
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!stderr.contains("panicked"), "panic: {stderr}");
-    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    (out.status.code().unwrap_or(-1), stdout, stderr)
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ipso-product-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::ipso_in(Some(&root()), args)
 }
 
 /// The printed line of `method` in a demo's output.

@@ -50,6 +50,14 @@ pub fn run(a: DemoArgs) -> Result<()> {
     }
 }
 
+/// A run's outcome in words.
+fn outcome(success: bool, reason: Option<&str>) -> String {
+    match (success, reason) {
+        (true, _) => "reached the goal".to_string(),
+        (false, reason) => format!("failed ({})", reason.unwrap_or("?")),
+    }
+}
+
 /// One printed line of a method's run: outcome, steps, controller calls and how many of them
 /// planned, and the time spent in the planned calls.
 fn report(method: &str, outcome: &str, steps: usize, calls: &[ReplanTime]) {
@@ -96,12 +104,8 @@ fn maze(a: &DemoArgs) -> Result<()> {
         env.add_obstacle(cell)?;
         let mut ctrl = controller(method, &policy, &layout, &[cell], &settings)?;
         let (record, trace) = run_maze_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
-        let outcome = if record.success {
-            "reached the goal".to_string()
-        } else {
-            format!("failed ({})", record.reason.clone().unwrap_or_default())
-        };
-        report(method, &outcome, record.steps, &trace.replans);
+        let said = outcome(record.success, record.reason.as_deref());
+        report(method, &said, record.steps, &trace.replans);
         runs.push((record, trace));
     }
     let panels: Vec<Panel> = runs
@@ -151,12 +155,8 @@ fn pusht(a: &DemoArgs) -> Result<()> {
         let mut env = PushT::new(PushTParams::default());
         let mut ctrl = pusht_controller(method, &policy, (&model, &[]), &obstacles, &settings)?;
         let (record, trace) = run_pusht_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
-        let outcome = if record.success {
-            "reached the goal".to_string()
-        } else {
-            format!("failed ({})", record.reason.clone().unwrap_or_default())
-        };
-        report(method, &outcome, record.steps, &trace.replans);
+        let said = outcome(record.success, record.reason.as_deref());
+        report(method, &said, record.steps, &trace.replans);
         goal = Some(env.goal());
         scenes.push(trace.scenes);
     }
