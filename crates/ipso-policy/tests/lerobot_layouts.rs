@@ -3,6 +3,10 @@
 //! exporting that import rewrites the fixture's tensors and statistics, the pre-0.4 layout
 //! (statistics as model buffers) imports to the same policy, and broken layouts are named.
 
+mod common;
+
+use common::max_err as max_diff;
+
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::lerobot::processors::{NORMALIZER_STATE_FILE, UNNORMALIZER_STATE_FILE};
 use ipso_policy::lerobot::{
@@ -36,14 +40,6 @@ fn copy_fixture(name: &str) -> PathBuf {
 
 fn json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f32::max)
 }
 
 /// ipso's raw observation histories (B, To · 20), each step [environment state, state].

@@ -1,5 +1,9 @@
 //! DDPM and DDIM against the diffusers reference vectors in `fixtures/ddpm_reference.json`.
 
+mod common;
+
+use common::max_err;
+
 use ipso_policy::schedule::{NoiseSchedule, ScheduleConfig};
 use serde_json::Value;
 
@@ -17,14 +21,6 @@ fn floats(v: &Value) -> Vec<f32> {
         .iter()
         .map(|x| x.as_f64().unwrap() as f32)
         .collect()
-}
-
-fn max_err(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f32::max)
 }
 
 const TOL: f32 = 1e-6;

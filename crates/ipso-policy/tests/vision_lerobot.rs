@@ -1,6 +1,10 @@
 //! The image encoder, the global condition and the U-Net against LeRobot 0.4.4's outputs for
 //! the tiny image checkpoint in `../shared/fixtures/lerobot_image_tiny` (46 MB, read in place).
 
+mod common;
+
+use common::max_err;
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -18,14 +22,6 @@ fn fixture(name: &str) -> PathBuf {
         "/../../../shared/fixtures/lerobot_image_tiny"
     ))
     .join(name)
-}
-
-fn max_err(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f32::max)
 }
 
 /// The fixture's sizes, read from its `config.json`.

@@ -303,6 +303,17 @@ pub fn train(
     let mut step = 0usize;
     let mut last_loss = f64::NAN;
     let mut order = all;
+    // A bar over the optimisation steps on a terminal; the per-epoch lines print above it.
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        let b = indicatif::ProgressBar::new(total as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} steps, ETA {eta}")
+                .expect("a valid template"),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
     for epoch in 0..cfg.epochs {
         order.shuffle(&mut rng);
         let mut sum = 0.0;
@@ -320,19 +331,23 @@ pub fn train(
             adam.step(&mut model.mlp, &g, lr as f32);
             sum += l;
             step += 1;
+            bar.inc(1);
         }
         last_loss = sum / per_epoch as f64;
         let (vl, vpx) = evaluate_one_step(&model, &val);
-        eprintln!(
-            "epoch {}/{}: train loss {:.5}, held-out loss {:.5}, held-out 1-step {:.3} px, {:.0}s",
-            epoch + 1,
-            cfg.epochs,
-            last_loss,
-            vl,
-            vpx,
-            t1.elapsed().as_secs_f64()
-        );
+        bar.suspend(|| {
+            eprintln!(
+                "epoch {}/{}: train loss {:.5}, held-out loss {:.5}, held-out 1-step {:.3} px, {:.0}s",
+                epoch + 1,
+                cfg.epochs,
+                last_loss,
+                vl,
+                vpx,
+                t1.elapsed().as_secs_f64()
+            )
+        });
     }
+    bar.finish_and_clear();
     if !model.mlp.is_finite() {
         return Err("training produced non-finite weights".into());
     }
