@@ -148,6 +148,17 @@ impl<'a> WindowDataset<'a> {
         self.spec
     }
 
+    /// Global step indices (into the episode buffer) of window `i`'s first To steps, edge
+    /// frames repeated as [`Self::push_window`] repeats them (e.g. to look up images).
+    pub fn obs_indices(&self, i: usize) -> Vec<usize> {
+        let (e, start) = self.index[i];
+        let range = self.episodes.episode_range(e);
+        let last = range.len() as i64 - 1;
+        (0..self.spec.obs_steps)
+            .map(|k| range.start + (start + k as i64).clamp(0, last) as usize)
+            .collect()
+    }
+
     /// Append window `i`: observations of its first To steps (To · obs_dim values) to `obs`
     /// and its H actions (H · action_dim values) to `actions`.
     pub fn push_window(&self, i: usize, obs: &mut Vec<f32>, actions: &mut Vec<f32>) {
@@ -189,6 +200,8 @@ mod tests {
         ds.push_window(0, &mut o, &mut a);
         assert_eq!(o, vec![0.0, 0.0]);
         assert_eq!(a, vec![0.0, 0.0, 10.0, 20.0]);
+        assert_eq!(ds.obs_indices(0), vec![0, 0]);
+        assert_eq!(ds.obs_indices(5), vec![5, 6]);
         let (mut o, mut a) = (vec![], vec![]);
         ds.push_window(5, &mut o, &mut a);
         // Last window of episode 1 starts at its step 2 (global 5): 5 6 7 7.

@@ -58,6 +58,9 @@ pub enum PolicyError {
     /// The fast inference path rejected the weights or inputs.
     #[error(transparent)]
     Fast(#[from] crate::fast::FastError),
+    /// The image encoder rejected its weights or inputs.
+    #[error(transparent)]
+    Vision(#[from] crate::vision::VisionError),
     /// A dataset problem.
     #[error(transparent)]
     Data(#[from] ipso_data::episodes::EpisodeError),

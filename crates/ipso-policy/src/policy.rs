@@ -3,14 +3,14 @@
 //! with batched sampling.
 
 use crate::config::UnetConfig;
-use crate::error::{PolicyError, Result, check_finite, io_err};
+use crate::error::{PolicyError, Result, check_finite};
 use crate::fast::FastUnet;
 use crate::features::ObsFeatures;
+use crate::image::{ImageObs, ImagePart};
 use crate::schedule::{
     NoiseSchedule, Sampler, ScheduleConfig, check_ddim_steps, check_noise_scale, randn,
 };
-use crate::unet::{ConditionalUnet1d, named_tensors, unet_from_tensors};
-use crate::weights::{SHARD_BYTES, read_weights, write_weights};
+use crate::unet::{ConditionalUnet1d, named_tensors};
 use burn::tensor::{Device, Tensor, TensorData};
 use ipso_data::normalizer::MinMaxNormalizer;
 use rand::Rng;
@@ -53,11 +53,25 @@ pub struct PolicyMeta {
 }
 
 impl PolicyMeta {
-    /// Check that the parts agree with each other.
+    /// Check that the parts agree with each other (a keypoint policy's description).
     pub fn validate(&self) -> Result<()> {
+        self.validate_with(None)
+    }
+
+    /// Check that the parts agree with each other and, for an image policy, with its
+    /// `image` settings (the condition per step is then [state, image feature]).
+    pub fn validate_with(&self, image: Option<&ImageObs>) -> Result<()> {
         self.unet.validate().map_err(PolicyError::Config)?;
         self.obs_features.validate().map_err(PolicyError::Config)?;
-        let width = self.obs_features.width(self.obs_dim);
+        let width = match image {
+            None => self.obs_features.width(self.obs_dim),
+            Some(_) if self.obs_features.fourier_octaves > 0 => {
+                return Err(PolicyError::Config(
+                    "an image policy takes no Fourier features".into(),
+                ));
+            }
+            Some(i) => self.obs_dim + i.encoder.feature_dim(),
+        };
         if self.obs_steps * width != self.unet.cond_dim {
             return Err(PolicyError::Config(format!(
                 "obs_steps {} x feature width {} (obs_dim {}, {} Fourier octaves) != the network's cond_dim {}",
@@ -107,6 +121,8 @@ pub struct DiffusionPolicy {
     /// The noise model ε_θ (burn, inference device).
     pub unet: ConditionalUnet1d,
     fast: Arc<FastUnet>,
+    /// The image observation's settings and encoder (image policies only).
+    image: Option<Arc<ImagePart>>,
     device: Device,
     /// Route [`Self::predict_noise`] through the burn module (for timing comparisons).
     reference_path: bool,
@@ -125,6 +141,17 @@ impl DiffusionPolicy {
     pub fn new(meta: PolicyMeta, unet: ConditionalUnet1d, device: Device) -> Result<Self> {
         meta.validate()?;
         let schedule = NoiseSchedule::new(meta.schedule.clone()).map_err(PolicyError::Config)?;
+        Self::assemble(meta, schedule, unet, None, device)
+    }
+
+    /// Build the fast path from checked parts.
+    pub(crate) fn assemble(
+        meta: PolicyMeta,
+        schedule: NoiseSchedule,
+        unet: ConditionalUnet1d,
+        image: Option<ImagePart>,
+        device: Device,
+    ) -> Result<Self> {
         let named: BTreeMap<String, (Vec<usize>, Vec<f32>)> = named_tensors(&unet)
             .into_iter()
             .map(|t| (t.name, (t.shape, t.data)))
@@ -135,6 +162,7 @@ impl DiffusionPolicy {
             schedule,
             unet,
             fast: Arc::new(fast),
+            image: image.map(Arc::new),
             device,
             reference_path: false,
         })
@@ -160,7 +188,7 @@ impl DiffusionPolicy {
     /// 1..=(horizon − obs_steps + 1).
     pub fn with_action_steps(mut self, steps: usize) -> Result<Self> {
         self.meta.action_steps = steps;
-        self.meta.validate()?;
+        self.meta.validate_with(self.image_obs())?;
         Ok(self)
     }
 
@@ -196,22 +224,18 @@ impl DiffusionPolicy {
     /// # Ok::<(), ipso_policy::error::PolicyError>(())
     /// ```
     pub fn load(dir: &Path) -> Result<Self> {
-        let meta_path = dir.join(META_FILE);
-        let text = std::fs::read_to_string(&meta_path).map_err(io_err(&meta_path))?;
-        let meta: PolicyMeta = serde_json::from_str(&text).map_err(|e| PolicyError::Parse {
-            path: meta_path.clone(),
-            msg: e.to_string(),
-        })?;
-        meta.validate()?;
-        let device = Device::flex();
-        let tensors = read_weights(dir)?;
-        let unet = unet_from_tensors(&meta.unet, &tensors, &device)?;
-        Self::new(meta, unet, device)
+        crate::policy_dir::read_policy_dir(dir)
     }
 
     /// Save to a directory (created if needed).
     pub fn save(&self, dir: &Path) -> Result<()> {
-        save_policy_dir(dir, &self.meta, &self.unet)
+        let image = self.image_part().map(|p| (&p.obs, &p.encoder));
+        crate::policy_dir::write_policy_dir(dir, &self.meta, &self.unet, image)
+    }
+
+    /// The image half, for an image policy.
+    pub(crate) fn image_part(&self) -> Option<&ImagePart> {
+        self.image.as_deref()
     }
 
     /// Prediction horizon H.
@@ -232,6 +256,12 @@ impl DiffusionPolicy {
     /// Normalise raw observation histories (B, To · obs_dim) into conditions (B, cond_dim):
     /// min-max normalisation, then the policy's observation features.
     pub fn normalize_obs(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        if self.image.is_some() {
+            return Err(PolicyError::Shape(
+                "this policy observes images too: use condition_with_images / sample_with_images"
+                    .into(),
+            ));
+        }
         let raw = self.meta.obs_steps * self.meta.obs_dim;
         if obs.is_empty() || !obs.len().is_multiple_of(raw) {
             return Err(PolicyError::Shape(format!(
@@ -384,12 +414,4 @@ impl DiffusionPolicy {
     }
 }
 
-/// Write `policy.json` and `model.safetensors` (shards of at most 20 MB past that) for `unet`
-/// into `dir`.
-pub fn save_policy_dir(dir: &Path, meta: &PolicyMeta, unet: &ConditionalUnet1d) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-    let meta_path = dir.join(META_FILE);
-    let text = serde_json::to_string_pretty(meta).expect("meta serialises");
-    std::fs::write(&meta_path, text).map_err(io_err(&meta_path))?;
-    write_weights(dir, &named_tensors(unet), SHARD_BYTES)
-}
+pub use crate::policy_dir::save_policy_dir;

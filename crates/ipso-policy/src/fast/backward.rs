@@ -17,6 +17,9 @@ use super::grads::{BlockGrad, NetGrads};
 use super::tape::{BlockTape, Tape};
 use super::unet::{FastUnet, ResBlock};
 
+/// Loss, parameter gradients (burn visit order) and ∂L/∂(global condition) (B, cond_dim).
+pub type LossGradsCond = (f32, Vec<Vec<f32>>, Vec<f32>);
+
 /// Most samples one thread runs through the network at a time.
 const MAX_CHUNK: usize = 64;
 
@@ -35,6 +38,20 @@ impl FastUnet {
         global_cond: &[f32],
         target_noise: &[f32],
     ) -> Result<(f32, Vec<Vec<f32>>), FastError> {
+        let (loss, grads, _) =
+            self.loss_grads_and_dcond(noisy, timesteps, global_cond, target_noise)?;
+        Ok((loss, grads))
+    }
+
+    /// [`FastUnet::loss_and_grads`] and also ∂L/∂`global_cond` (B, cond_dim), for an encoder
+    /// that computes the condition (the image policy).
+    pub fn loss_grads_and_dcond(
+        &self,
+        noisy: &[f32],
+        timesteps: &[f32],
+        global_cond: &[f32],
+        target_noise: &[f32],
+    ) -> Result<LossGradsCond, FastError> {
         let nb = timesteps.len();
         let per = self.cfg.horizon * self.cfg.action_dim;
         for (what, expected, found) in [
@@ -100,9 +117,9 @@ impl FastUnet {
             loss += l;
             grads.add(g);
         }
-        let cg = self.cond_backward(&ct, &dfilm, threads > 1);
+        let (cg, dcond) = self.cond_backward(&ct, &dfilm, threads > 1);
         let loss = (loss / (nb * per) as f64) as f32;
-        Ok((loss, self.export_grads(&grads, &cg)))
+        Ok((loss, self.export_grads(&grads, &cg), dcond))
     }
 
     /// Every convolution of the network.

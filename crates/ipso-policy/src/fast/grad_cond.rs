@@ -1,6 +1,7 @@
 //! The conditioning path for training: step embedding → Linear → Mish → Linear, concat with the
 //! global condition, Mish, and every block's FiLM layer — once per sample, keeping the
-//! activations — and its backward pass from ∂L/∂(FiLM rows) to the three layers' gradients.
+//! activations — and its backward pass from ∂L/∂(FiLM rows) to the three layers' gradients
+//! and ∂L/∂(global condition) (what an image encoder upstream of the condition needs).
 
 use super::act::{mish, mish_grad};
 use super::embed::sinusoidal;
@@ -64,11 +65,18 @@ impl FastUnet {
         }
     }
 
-    /// Gradients of the conditioning path's layers given `dfilm` = ∂L/∂(FiLM rows).
-    pub(crate) fn cond_backward(&self, t: &CondTape, dfilm: &[f32], split: bool) -> CondGrads {
+    /// Gradients of the conditioning path's layers given `dfilm` = ∂L/∂(FiLM rows), and
+    /// ∂L/∂cond (n, cond_dim).
+    pub(crate) fn cond_backward(
+        &self,
+        t: &CondTape,
+        dfilm: &[f32],
+        split: bool,
+    ) -> (CondGrads, Vec<f32>) {
         let n = t.n;
         let d = self.cfg.step_embed_dim;
-        let fd = d + self.cfg.cond_dim;
+        let cd = self.cfg.cond_dim;
+        let fd = d + cd;
         let w = self.film.n();
         let mut s = GradScratch::default();
         s.split = split;
@@ -85,12 +93,18 @@ impl FastUnet {
             Some(&mut dfull),
             &mut s,
         );
-        // Only the step features (the first d columns) lead back to parameters.
+        // The step features (the first d columns) lead back to parameters, the rest to the
+        // condition.
         let mut dstep = vec![0.0f32; n * d];
+        let mut dcond = vec![0.0f32; n * cd];
         for i in 0..n {
-            for j in 0..d {
+            for j in 0..fd {
                 let k = i * fd + j;
-                dstep[i * d + j] = dfull[k] * mish_grad(t.full_pre[k]).1;
+                let g = dfull[k] * mish_grad(t.full_pre[k]).1;
+                match j < d {
+                    true => dstep[i * d + j] = g,
+                    false => dcond[i * cd + j - d] = g,
+                }
             }
         }
         let mut step2 = LinGrad::zeros(&self.step2);
@@ -120,6 +134,6 @@ impl FastUnet {
             None,
             &mut s,
         );
-        CondGrads { step1, step2, film }
+        (CondGrads { step1, step2, film }, dcond)
     }
 }

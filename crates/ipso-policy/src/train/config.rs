@@ -37,6 +37,29 @@ impl Default for NetworkConfig {
     }
 }
 
+/// The image encoder of an image policy (sizes of LeRobot's `DiffusionRgbEncoder`; the
+/// frame size comes from the data).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ImageNetConfig {
+    /// Square crop side, pixels (random in training, centred at inference).
+    pub crop: usize,
+    /// Channels of the four ResNet stages (ResNet-18: 64, 128, 256, 512).
+    pub widths: [usize; 4],
+    /// SpatialSoftmax keypoints (features per frame: twice as many).
+    pub keypoints: usize,
+}
+
+impl Default for ImageNetConfig {
+    fn default() -> Self {
+        Self {
+            crop: 84,
+            widths: [64, 128, 256, 512],
+            keypoints: 32,
+        }
+    }
+}
+
 /// Everything that defines a training run (one TOML file under `configs/`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -93,6 +116,10 @@ pub struct TrainConfig {
     /// reference). Validation windows stay clean. Not written when 0.
     #[serde(skip_serializing_if = "is_zero_f64")]
     pub obs_noise: f64,
+    /// The image encoder, for a policy that observes frames (`[train.image]`; the data must
+    /// then carry images). Not written when absent.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub image: Option<ImageNetConfig>,
 }
 
 /// Serde helper: leave a zero count out of the written config.
@@ -127,6 +154,7 @@ impl Default for TrainConfig {
             backend: BACKEND_FAST.into(),
             init_from: None,
             obs_noise: 0.0,
+            image: None,
         }
     }
 }
@@ -137,7 +165,11 @@ impl TrainConfig {
         UnetConfig {
             action_dim,
             horizon: self.horizon,
-            cond_dim: self.obs_steps * self.obs_features.width(obs_dim),
+            cond_dim: self.obs_steps
+                * match &self.image {
+                    Some(i) => obs_dim + 2 * i.keypoints,
+                    None => self.obs_features.width(obs_dim),
+                },
             down_dims: self.network.down_dims.clone(),
             kernel_size: self.network.kernel_size,
             n_groups: self.network.n_groups,

@@ -9,57 +9,48 @@
 //! from a checkpoint at step k continues exactly as an uninterrupted run would.
 
 use super::config::{BACKEND_FAST, TrainConfig};
+use super::image::{ImageTrain, encoder_config};
 use super::optimizer::OptimState;
-use super::params::{param_shapes, param_values, set_params, update_params};
-use crate::error::{PolicyError, Result, check_finite, io_err};
+use super::params::{param_values, set_params, update_params};
+use crate::error::{PolicyError, Result, check_finite};
 use crate::fast::FastUnet;
-use crate::policy::{DiffusionPolicy, PolicyMeta, save_policy_dir};
+use crate::image::ImageObs;
+use crate::policy::{DiffusionPolicy, PolicyMeta};
 use crate::schedule::{NoiseSchedule, randn};
-use crate::tensors::{ShapedData, read_tensor_file, write_tensor_file};
-use crate::unet::{ConditionalUnet1d, NamedTensor, reset_parameters};
+use crate::unet::{ConditionalUnet1d, reset_parameters};
+use crate::vision::{ImageNorm, RgbEncoder};
 use burn::tensor::{Device, Tensor, TensorData};
 use ipso_data::episodes::Episodes;
 use ipso_data::normalizer::MinMaxNormalizer;
 use ipso_data::windows::{WindowDataset, split_by_origin};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Name of the optimiser-state file in a checkpoint directory.
-const STATE_FILE: &str = "train_state.safetensors";
-/// Name of the trainer description in a checkpoint directory.
-const TRAINER_FILE: &str = "trainer.json";
-
-/// What `trainer.json` records.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct TrainerRecord {
-    step: usize,
-    config: TrainConfig,
-}
-
 /// A batch ready for the network.
-struct Batch {
-    noisy: Vec<f32>,
-    noise: Vec<f32>,
-    timesteps: Vec<f32>,
-    cond: Vec<f32>,
+pub(super) struct Batch {
+    pub(super) noisy: Vec<f32>,
+    pub(super) noise: Vec<f32>,
+    pub(super) timesteps: Vec<f32>,
+    pub(super) cond: Vec<f32>,
 }
 
 /// A training run in progress.
 pub struct Trainer<'a> {
-    cfg: TrainConfig,
-    meta: PolicyMeta,
+    pub(super) cfg: TrainConfig,
+    pub(super) meta: PolicyMeta,
     schedule: NoiseSchedule,
-    train: WindowDataset<'a>,
-    val: Option<(WindowDataset<'a>, Vec<usize>)>,
+    pub(super) train: WindowDataset<'a>,
+    pub(super) val: Option<(WindowDataset<'a>, Vec<usize>)>,
     /// The burn module: current weights with the burn backend, a shape template with the
     /// fast one.
-    model: ConditionalUnet1d,
+    pub(super) model: ConditionalUnet1d,
     /// Current raw (non-EMA) parameters, burn visit order and layout.
-    params: Vec<Vec<f32>>,
-    state: OptimState,
+    pub(super) params: Vec<Vec<f32>>,
+    pub(super) state: OptimState,
     device: Device,
+    /// The frames and encoder settings of an image run (its parameters follow the U-Net's).
+    pub(super) image: Option<ImageTrain<'a>>,
 }
 
 impl<'a> Trainer<'a> {
@@ -67,6 +58,52 @@ impl<'a> Trainer<'a> {
     pub fn new(
         cfg: TrainConfig,
         episodes: &'a Episodes,
+        provenance: serde_json::Value,
+    ) -> Result<Self> {
+        if cfg.image.is_some() {
+            return Err(PolicyError::Config(
+                "train.image is set: an image policy needs the frames (Trainer::new_image)".into(),
+            ));
+        }
+        Self::build(cfg, episodes, None, provenance)
+    }
+
+    /// Set up a fresh image-policy run: `episodes` observe the state (PushT: the agent
+    /// position), `frames` (N, H, W, C) 8-bit hold one frame per step of `episodes`, `hwc` =
+    /// [H, W, C]; `cfg.image` sizes the encoder.
+    pub fn new_image(
+        cfg: TrainConfig,
+        episodes: &'a Episodes,
+        frames: &'a [u8],
+        hwc: [usize; 3],
+        provenance: serde_json::Value,
+    ) -> Result<Self> {
+        let Some(net) = &cfg.image else {
+            return Err(PolicyError::Config("an image run needs train.image".into()));
+        };
+        if cfg.backend != BACKEND_FAST {
+            return Err(PolicyError::Config(
+                "an image run needs backend = \"fast\"".into(),
+            ));
+        }
+        if frames.len() != episodes.len() * hwc.iter().product::<usize>() {
+            return Err(PolicyError::Shape(format!(
+                "{} frame bytes for {} steps of {hwc:?} frames",
+                frames.len(),
+                episodes.len()
+            )));
+        }
+        let encoder = encoder_config(net, hwc);
+        let norm = ImageNorm::fit_hwc_u8(frames, hwc[2])?;
+        let obs = ImageObs { encoder, norm };
+        obs.validate()?;
+        Self::build(cfg, episodes, Some((obs, frames)), provenance)
+    }
+
+    fn build(
+        cfg: TrainConfig,
+        episodes: &'a Episodes,
+        image: Option<(ImageObs, &'a [u8])>,
         provenance: serde_json::Value,
     ) -> Result<Self> {
         cfg.validate().map_err(PolicyError::Config)?;
@@ -102,14 +139,29 @@ impl<'a> Trainer<'a> {
             train_step: 0,
             provenance,
         };
-        meta.validate()?;
+        meta.validate_with(image.as_ref().map(|i| &i.0))?;
         let device = Device::flex().autodiff();
         let mut model = reset_parameters(ConditionalUnet1d::new(&unet_cfg, &device), cfg.seed);
         if let Some(dir) = &cfg.init_from {
             let values = super::warm_start::warm_start_params(Path::new(dir), &meta)?;
             model = set_params(model, &values);
         }
-        let params = param_values(&model);
+        let mut params = param_values(&model);
+        let n_unet = params.len();
+        let image = match image {
+            None => None,
+            Some((obs, frames)) => {
+                let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0e4c_0de5);
+                let enc = RgbEncoder::random(&obs.encoder, &mut rng)?;
+                let values = enc.values();
+                params.extend_from_slice(&values[..values.len() - 1]);
+                Some(ImageTrain {
+                    obs,
+                    frames,
+                    n_unet,
+                })
+            }
+        };
         let state = OptimState::new(&params);
         Ok(Self {
             cfg,
@@ -121,6 +173,7 @@ impl<'a> Trainer<'a> {
             params,
             state,
             device,
+            image,
         })
     }
 
@@ -150,7 +203,7 @@ impl<'a> Trainer<'a> {
 
     /// A batch of the windows `picks`; `obs_noise` > 0 jitters the observations (drawn last,
     /// so a run without it draws exactly what it always did).
-    fn make_batch(
+    pub(super) fn make_batch(
         &self,
         ds: &WindowDataset<'_>,
         picks: &[usize],
@@ -187,7 +240,7 @@ impl<'a> Trainer<'a> {
         }
     }
 
-    fn check_batch(b: &Batch) -> Result<()> {
+    pub(super) fn check_batch(b: &Batch) -> Result<()> {
         for (what, v) in [
             ("training batch (actions)", &b.noisy),
             ("training batch (observations)", &b.cond),
@@ -212,7 +265,7 @@ impl<'a> Trainer<'a> {
     }
 
     /// Mean squared noise-prediction error of `net` on `b` (the fast forward pass).
-    fn fast_loss(net: &FastUnet, b: &Batch) -> Result<f32> {
+    pub(super) fn fast_loss(net: &FastUnet, b: &Batch) -> Result<f32> {
         Self::check_batch(b)?;
         let pred = net.forward(&b.noisy, &b.timesteps, &b.cond)?;
         let sum: f64 = pred
@@ -231,6 +284,9 @@ impl<'a> Trainer<'a> {
         let picks: Vec<usize> = (0..self.cfg.batch_size)
             .map(|_| rng.random_range(0..self.train.len()))
             .collect();
+        if self.image.is_some() {
+            return self.image_train_step(&picks, &mut rng);
+        }
         let batch = self.make_batch(&self.train, &picks, self.cfg.obs_noise, &mut rng);
         let lr = self.cfg.optim.lr_at(step, self.cfg.steps);
         let decay = self.cfg.optim.ema_decay(step);
@@ -267,6 +323,9 @@ impl<'a> Trainer<'a> {
 
     /// Mean noise-prediction loss of the EMA weights on the fixed validation windows.
     pub fn val_loss(&self) -> Option<f32> {
+        if self.image.is_some() {
+            return self.image_val_loss();
+        }
         let (ds, picks) = self.val.as_ref()?;
         let fast = self.fast_backend();
         let net = match fast {
@@ -295,105 +354,22 @@ impl<'a> Trainer<'a> {
     /// The policy with the EMA weights, on the inference device.
     pub fn ema_policy(&self) -> Result<DiffusionPolicy> {
         let device = Device::flex();
+        let n = self
+            .image
+            .as_ref()
+            .map_or(self.state.ema.len(), |i| i.n_unet);
         let unet = set_params(
             ConditionalUnet1d::new(&self.meta.unet, &device),
-            &self.state.ema,
+            &self.state.ema[..n],
         );
         let mut meta = self.meta.clone();
         meta.train_step = self.state.step;
-        DiffusionPolicy::new(meta, unet, device)
-    }
-
-    /// Write a resumable checkpoint (EMA policy + raw weights + optimiser state) to `dir`,
-    /// replacing any previous one atomically.
-    pub fn save_checkpoint(&self, dir: &Path) -> Result<()> {
-        let tmp = dir.with_extension("tmp");
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp).map_err(io_err(&tmp))?;
-        }
-        let policy = self.ema_policy()?;
-        save_policy_dir(&tmp, &policy.meta, &policy.unet)?;
-        let shapes = param_shapes(&self.model);
-        let raw = &self.params;
-        let mut tensors = Vec::new();
-        for (kind, values) in [
-            ("param", raw),
-            ("m", &self.state.m),
-            ("v", &self.state.v),
-            ("ema", &self.state.ema),
-        ] {
-            for (i, v) in values.iter().enumerate() {
-                tensors.push(NamedTensor {
-                    name: format!("{kind}.{i:04}"),
-                    shape: shapes[i].clone(),
-                    data: v.clone(),
-                });
+        match &self.image {
+            None => DiffusionPolicy::new(meta, unet, device),
+            Some(img) => {
+                let enc = img.encoder(&self.state.ema[n..])?;
+                DiffusionPolicy::new_image(meta, unet, img.obs.clone(), enc, device)
             }
         }
-        write_tensor_file(&tmp.join(STATE_FILE), &tensors, None)?;
-        let record = TrainerRecord {
-            step: self.state.step,
-            config: self.cfg.clone(),
-        };
-        let path = tmp.join(TRAINER_FILE);
-        std::fs::write(
-            &path,
-            serde_json::to_string_pretty(&record).expect("serialises"),
-        )
-        .map_err(io_err(&path))?;
-        if dir.exists() {
-            std::fs::remove_dir_all(dir).map_err(io_err(dir))?;
-        }
-        std::fs::rename(&tmp, dir).map_err(io_err(dir))
-    }
-
-    /// Restore weights, optimiser state and step from a checkpoint written by
-    /// [`Self::save_checkpoint`] with the same config.
-    pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
-        let path = dir.join(TRAINER_FILE);
-        let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
-        let record: TrainerRecord =
-            serde_json::from_str(&text).map_err(|e| PolicyError::Parse {
-                path: path.clone(),
-                msg: e.to_string(),
-            })?;
-        if !self.cfg.resumes(&record.config) {
-            return Err(PolicyError::Config(format!(
-                "{}: the checkpoint was written with another training config; resume needs the same one",
-                path.display()
-            )));
-        }
-        let tensors = read_tensor_file(&dir.join(STATE_FILE))?;
-        let shapes = param_shapes(&self.model);
-        let take = |kind: &str| -> Result<Vec<Vec<f32>>> {
-            shapes
-                .iter()
-                .enumerate()
-                .map(|(i, s)| {
-                    let name = format!("{kind}.{i:04}");
-                    let (shape, data): &ShapedData = tensors
-                        .get(&name)
-                        .ok_or_else(|| PolicyError::MissingTensor(name.clone()))?;
-                    if shape != s {
-                        return Err(PolicyError::ShapeMismatch {
-                            name,
-                            expected: s.clone(),
-                            found: shape.clone(),
-                        });
-                    }
-                    Ok(data.clone())
-                })
-                .collect()
-        };
-        let raw = take("param")?;
-        self.state = OptimState {
-            m: take("m")?,
-            v: take("v")?,
-            ema: take("ema")?,
-            step: record.step,
-        };
-        self.model = set_params(self.model.clone(), &raw);
-        self.params = raw;
-        Ok(())
     }
 }

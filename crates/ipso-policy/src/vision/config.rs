@@ -2,12 +2,14 @@
 //! its parameter tensors in LeRobot's names and torch layout ([`EncoderConfig::param_specs`]).
 
 use super::VisionError;
+use serde::{Deserialize, Serialize};
 
 /// Prefix of the RGB encoder's tensors in a LeRobot `DiffusionPolicy` checkpoint.
 pub const RGB_ENCODER_PREFIX: &str = "diffusion.rgb_encoder.";
 
 /// Sizes of LeRobot's `DiffusionRgbEncoder` with a ResNet-18-shaped, GroupNorm backbone.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EncoderConfig {
     /// Channels of an observation image (3 for RGB).
     pub channels: usize,

@@ -3,6 +3,7 @@
 //! mean/std normalisation of 8-bit frames.
 
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 use super::VisionError;
 use super::config::EncoderConfig;
@@ -108,7 +109,8 @@ pub(crate) fn crop_into(
 
 /// Per-channel normalisation of 8-bit frames, `(x / 255 − mean) / std` (LeRobot's MEAN_STD
 /// for VISUAL features, with statistics of images in [0, 1]).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ImageNorm {
     /// Per-channel mean of x / 255.
     pub mean: Vec<f32>,
@@ -117,6 +119,46 @@ pub struct ImageNorm {
 }
 
 impl ImageNorm {
+    /// Per-channel statistics of (N, H, W, C) 8-bit frames scaled to [0, 1] (C = 3 here);
+    /// a standard deviation below 1e-6 is raised to it.
+    pub fn fit_hwc_u8(frames: &[u8], channels: usize) -> Result<Self, VisionError> {
+        if channels == 0 || frames.is_empty() || !frames.len().is_multiple_of(channels) {
+            return Err(VisionError::Input {
+                what: "frames",
+                msg: format!(
+                    "{} bytes do not hold whole {channels}-channel pixels",
+                    frames.len()
+                ),
+            });
+        }
+        let mut sum = vec![0.0f64; channels];
+        let mut sq = vec![0.0f64; channels];
+        for px in frames.chunks_exact(channels) {
+            for (c, &v) in px.iter().enumerate() {
+                let x = v as f64 / 255.0;
+                sum[c] += x;
+                sq[c] += x * x;
+            }
+        }
+        let n = (frames.len() / channels) as f64;
+        let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
+        let std = sum
+            .iter()
+            .zip(&sq)
+            .map(|(s, q)| ((q / n - (s / n).powi(2)).max(0.0).sqrt() as f32).max(1e-6))
+            .collect();
+        Ok(Self { mean, std })
+    }
+
+    /// Normalise (…, C, H, W) frames with values in [0, 1] in place.
+    pub fn normalize_chw(&self, images: &mut [f32], h: usize, w: usize) {
+        let c = self.mean.len();
+        for (i, plane) in images.chunks_mut(h * w).enumerate() {
+            let (m, s) = (self.mean[i % c], self.std[i % c]);
+            plane.iter_mut().for_each(|v| *v = (*v - m) / s);
+        }
+    }
+
     /// Normalise one (H, W, C) 8-bit frame into (C, H, W) floats appended to `out`.
     pub fn hwc_u8_to_chw(
         &self,
