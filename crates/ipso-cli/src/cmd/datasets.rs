@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DataSpec {
-    /// `maze` (a store written by `ipso collect maze`) or `pusht_keypoints`.
+    /// `maze` (a store written by `ipso collect maze`), `pusht_keypoints`, or `pusht_image`
+    /// (agent position + the 96 x 96 frame per step; see [`load_image_episodes`]).
     pub kind: String,
     /// Path of the store; relative paths start at the working directory. For PushT a
     /// relative path is also looked up under `IPSO_DATA_DIR`.
@@ -78,6 +79,37 @@ pub fn load_episodes(spec: &DataSpec) -> Result<Episodes> {
     }
 }
 
+/// Frame size (H, W, C) of the PushT store's `data/img`.
+pub const PUSHT_FRAME: [usize; 3] = [96, 96, 3];
+
+/// The demonstrations of a `pusht_image` data spec: episodes observing the agent position
+/// (2 values per step) and the store's frames, (N, 96, 96, 3) bytes, one per step.
+pub fn load_image_episodes(spec: &DataSpec) -> Result<(Episodes, Vec<u8>)> {
+    if spec.kind != "pusht_image" {
+        bail!(
+            "data kind `{}` has no frames (expected `pusht_image`)",
+            spec.kind
+        );
+    }
+    if spec.mirror || spec.align_to_goal || spec.rollouts.is_some() {
+        bail!("data.mirror, data.align_to_goal and data.rollouts are for `pusht_keypoints`");
+    }
+    let store = resolve_pusht_store(&spec.path);
+    let ds = ipso_data::pusht::PushTDataset::load(&store, true)
+        .with_context(|| format!("cannot load the PushT dataset {}", store.display()))?;
+    let obs: Vec<f32> = ds
+        .state
+        .chunks_exact(5)
+        .flat_map(|s| [s[0], s[1]])
+        .collect();
+    let episodes = Episodes::new(2, 2, obs, ds.action.clone(), ds.episode_ends.clone())
+        .with_context(|| format!("{} has inconsistent episodes", store.display()))?;
+    let frames = ds
+        .img
+        .ok_or_else(|| anyhow!("{}: no images loaded", store.display()))?;
+    Ok((episodes, frames))
+}
+
 /// A PushT store path as given, or (when relative and absent) under `IPSO_DATA_DIR`.
 fn resolve_pusht_store(path: &Path) -> PathBuf {
     if path.is_relative()
@@ -128,6 +160,32 @@ pub fn successful_rollouts(file: &Path) -> Result<Episodes> {
 mod tests {
     use super::*;
     use ipso_dynamics::pusht::data::RecordedEpisode;
+
+    #[test]
+    #[ignore = "needs IPSO_DATA_DIR"]
+    fn image_episodes_pair_the_agent_position_with_one_frame_per_step() {
+        let spec = DataSpec {
+            kind: "pusht_image".into(),
+            path: "pusht/pusht_cchi_v7_replay.zarr".into(),
+            mirror: false,
+            align_to_goal: false,
+            rollouts: None,
+        };
+        let (eps, frames) = load_image_episodes(&spec).unwrap();
+        assert_eq!(
+            (eps.obs_dim, eps.action_dim, eps.num_episodes()),
+            (2, 2, 206)
+        );
+        assert_eq!(
+            frames.len(),
+            eps.len() * PUSHT_FRAME.iter().product::<usize>()
+        );
+        let keypoints = DataSpec {
+            kind: "pusht_keypoints".into(),
+            ..spec
+        };
+        assert!(load_image_episodes(&keypoints).is_err());
+    }
 
     /// A recorded trial of `steps` actions whose values count up from `base`.
     fn episode(trial: usize, steps: usize, base: f32, success: Option<bool>) -> RecordedEpisode {

@@ -1,6 +1,6 @@
 //! `ipso train`: train a diffusion policy from a TOML config (see `configs/`).
 
-use super::datasets::{DataSpec, load_episodes};
+use super::datasets::{DataSpec, PUSHT_FRAME, load_episodes, load_image_episodes};
 use anyhow::{Context, Result};
 use clap::Args;
 use ipso_policy::train::{RunOptions, TrainConfig, Trainer, policy_dir, run_training};
@@ -62,7 +62,11 @@ pub fn read_train_file(path: &std::path::Path, sets: &[String]) -> Result<(Train
 pub fn run(a: TrainArgs) -> Result<()> {
     let (file, text) = read_train_file(&a.config, &a.set)?;
     let out = a.out.clone().unwrap_or(file.out.clone());
-    let episodes = load_episodes(&file.data)?;
+    let image = file.data.kind == "pusht_image";
+    let (episodes, frames) = match image {
+        true => load_image_episodes(&file.data)?,
+        false => (load_episodes(&file.data)?, Vec::new()),
+    };
     let extra = match episodes.training_only {
         0 => String::new(),
         n => format!(" ({n} of them training-only rollouts)"),
@@ -83,7 +87,10 @@ pub fn run(a: TrainArgs) -> Result<()> {
         "steps": episodes.len(),
         "command": std::env::args().collect::<Vec<_>>().join(" "),
     });
-    let mut trainer = Trainer::new(file.train, &episodes, provenance)?;
+    let mut trainer = match image {
+        true => Trainer::new_image(file.train, &episodes, &frames, PUSHT_FRAME, provenance)?,
+        false => Trainer::new(file.train, &episodes, provenance)?,
+    };
     eprintln!(
         "training {} steps on {} windows -> {}",
         trainer.config().steps,
