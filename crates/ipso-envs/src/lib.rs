@@ -3,6 +3,7 @@
 //! Every task implements [`Env`]: a deterministic, seeded environment whose `step` reports
 //! success and constraint violations (the run-time obstacle of IPSO).
 
+pub mod atomic;
 pub mod maze;
 pub mod numpy_rng;
 pub mod pusht;

@@ -74,6 +74,14 @@ pub(crate) fn io_err(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> P
     }
 }
 
+/// Write `bytes` to `path` atomically ([`ipso_data::atomic`]), naming the file on failure.
+pub(crate) fn write_file(path: &std::path::Path, bytes: impl AsRef<[u8]>) -> Result<()> {
+    ipso_data::atomic::write(path, bytes).map_err(|e| PolicyError::Io {
+        path: e.path,
+        cause: e.source,
+    })
+}
+
 /// Fail when any value is NaN or infinite.
 pub fn check_finite(what: &str, values: &[f32]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {

@@ -390,6 +390,6 @@ pub fn save_policy_dir(dir: &Path, meta: &PolicyMeta, unet: &ConditionalUnet1d) 
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let meta_path = dir.join(META_FILE);
     let text = serde_json::to_string_pretty(meta).expect("meta serialises");
-    std::fs::write(&meta_path, text).map_err(io_err(&meta_path))?;
+    crate::error::write_file(&meta_path, text)?;
     write_weights(dir, &named_tensors(unet), SHARD_BYTES)
 }

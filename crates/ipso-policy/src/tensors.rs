@@ -68,13 +68,10 @@ pub fn write_tensor_file(
                 .map_err(|e| PolicyError::Shape(format!("tensor `{}`: {e}", t.name)))
         })
         .collect::<Result<_>>()?;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-    }
-    safetensors::tensor::serialize_to_file(views, metadata, path).map_err(|e| {
-        PolicyError::Safetensors {
+    let bytes =
+        safetensors::tensor::serialize(views, metadata).map_err(|e| PolicyError::Safetensors {
             path: path.to_path_buf(),
             msg: e.to_string(),
-        }
-    })
+        })?;
+    crate::error::write_file(path, bytes)
 }

@@ -88,7 +88,7 @@ pub fn write_weights(dir: &Path, tensors: &[NamedTensor], max_bytes: usize) -> R
     }
     let path = dir.join(INDEX_FILE);
     let text = serde_json::to_string_pretty(&index).expect("index serialises");
-    std::fs::write(&path, text).map_err(io_err(&path))
+    crate::error::write_file(&path, text)
 }
 
 /// Remove `dir`'s weight files of either layout (before writing new ones).

@@ -326,8 +326,7 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
             "omp_wait_policy": omp_wait_policy(),
         })),
     });
-    std::fs::write(&a.out, serde_json::to_string_pretty(&report)?)
-        .with_context(|| format!("cannot write {}", a.out.display()))?;
+    ipso_envs::atomic::write(&a.out, serde_json::to_string_pretty(&report)?)?;
     println!("{}", serde_json::to_string_pretty(&report)?);
     eprintln!("written to {}", a.out.display());
     Ok(())

@@ -85,8 +85,7 @@ pub fn run(a: BenchPushtArgs) -> Result<()> {
         "image_steps_per_s": image,
         "threads": 1,
     });
-    std::fs::write(&a.out, serde_json::to_string_pretty(&json)?)
-        .with_context(|| format!("writing {}", a.out.display()))?;
+    ipso_envs::atomic::write(&a.out, serde_json::to_string_pretty(&json)?)?;
     println!("wrote {}", a.out.display());
     Ok(())
 }

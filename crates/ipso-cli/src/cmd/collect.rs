@@ -50,6 +50,9 @@ pub struct CollectMazeArgs {
     /// wall margin of 0.25 everywhere); lets `--start-jitter` reach up to 0.5 minus it.
     #[arg(long, allow_negative_numbers = true)]
     pub start_clearance: Option<f64>,
+    /// Replace an existing store at `--out` (without it, an existing store is refused).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Run `ipso collect`.
@@ -61,12 +64,27 @@ pub fn run(c: CollectCommand) -> Result<()> {
 
 fn maze(a: CollectMazeArgs) -> Result<()> {
     let layout = MazeLayout::named_or_file(&a.layout)?;
-    if a.out.exists()
-        && !(a.out.is_dir() && (a.out.join(".zgroup").is_file() || is_empty_dir(&a.out)))
+    if a.out.exists() && !(a.out.is_dir() && is_empty_dir(&a.out)) {
+        if !(a.out.is_dir() && a.out.join(".zgroup").is_file()) {
+            bail!(
+                "--out {} exists and is not a Zarr store; choose another --out",
+                a.out.display()
+            );
+        }
+        if !a.force {
+            bail!(
+                "--out {} already holds a Zarr store; pass --force to replace it, or choose another --out",
+                a.out.display()
+            );
+        }
+    }
+    if let Some(png) = &a.render
+        && png.exists()
+        && !a.force
     {
         bail!(
-            "{} exists and is not a Zarr store; choose another --out",
-            a.out.display()
+            "--render {} exists; pass --force to replace it, or choose another file",
+            png.display()
         );
     }
     let d = MazeDemoParams::default();
@@ -88,7 +106,9 @@ fn maze(a: CollectMazeArgs) -> Result<()> {
     })?;
     eprintln!();
     let eps = demos_to_episodes(&demos)?;
-    save_maze_demos(&a.out, &eps).with_context(|| format!("writing {}", a.out.display()))?;
+    // Built beside --out and moved into place whole: a failure leaves no partial store.
+    let staged = ipso_envs::atomic::StagedDir::new(&a.out)?;
+    save_maze_demos(staged.path(), &eps).with_context(|| format!("writing {}", a.out.display()))?;
     let info = MazeDemoInfo {
         layout_name: a.layout.clone(),
         layout: layout.to_text(),
@@ -97,7 +117,9 @@ fn maze(a: CollectMazeArgs) -> Result<()> {
         steps: eps.len(),
         params,
     };
-    write_demo_info(&a.out, &info)?;
+    write_demo_info(staged.path(), &info)
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    staged.commit()?;
     let lens: Vec<usize> = demos.iter().map(|d| d.len()).collect();
     let (min, max) = (
         lens.iter().min().copied().unwrap_or(0),

@@ -116,7 +116,7 @@ fn maze(a: &DemoArgs) -> Result<()> {
         })
         .collect();
     let img = figure1(&layout, &[cell], trial.start, trial.goal, &panels)?;
-    save_image_png(&img, &out).with_context(|| format!("cannot write {}", out.display()))?;
+    save_image_png(&img, &out)?;
     println!("picture (Policy | PHR | IPSO): {}", out.display());
     Ok(())
 }
@@ -162,8 +162,7 @@ fn pusht(a: &DemoArgs) -> Result<()> {
     }
     let runs: Vec<&[_]> = scenes.iter().map(Vec::as_slice).collect();
     let goal = goal.context("no run")?;
-    write_gif_side_by_side(&PushTParams::default(), goal, &obstacles, &runs, &out)
-        .with_context(|| format!("cannot write {}", out.display()))?;
+    write_gif_side_by_side(&PushTParams::default(), goal, &obstacles, &runs, &out)?;
     println!("animation (Policy | IPSO): {}", out.display());
     Ok(())
 }

@@ -105,6 +105,7 @@ fn run_train(a: TrainDynArgs) -> Result<()> {
         "config": text,
         "command": std::env::args().collect::<Vec<_>>().join(" "),
     });
+    let _lock = super::run_lock::lock_run_dir("--out", &out)?;
     let (mut model, report) = train(&file.train, &ds, &PushTParams::default(), provenance)
         .map_err(|e| anyhow::anyhow!("training failed: {e}"))?;
     model.config.provenance["report"] = serde_json::to_value(&report)?;
@@ -187,8 +188,7 @@ fn run_eval(a: EvalDynArgs) -> Result<()> {
     ));
     print!("{}", markdown(&rows));
     if let Some(p) = a.json {
-        std::fs::write(&p, serde_json::to_string_pretty(&rows)?)
-            .with_context(|| format!("cannot write {}", p.display()))?;
+        ipso_envs::atomic::write(&p, serde_json::to_string_pretty(&rows)?)?;
     }
     Ok(())
 }

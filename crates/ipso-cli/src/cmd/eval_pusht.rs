@@ -219,7 +219,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
             a.seed
         ))
     });
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let _lock = super::run_lock::lock_run_dir("--out", &out)?;
     let mut identity = json!({
         "task": "pusht",
         "method": a.method,

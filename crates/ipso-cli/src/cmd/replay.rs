@@ -121,8 +121,7 @@ fn run_pusht(a: ReplayPushtArgs) -> Result<()> {
         "final_coverage_within_0.05": cov_ok,
         "per_episode": stats,
     });
-    std::fs::write(&a.out, serde_json::to_string_pretty(&json)?)
-        .with_context(|| format!("writing {}", a.out.display()))?;
+    ipso_envs::atomic::write(&a.out, serde_json::to_string_pretty(&json)?)?;
     println!("wrote {}", a.out.display());
     if let Some(g) = a.gif_episode {
         write_gif(&mut env, &ds, g, &a.gif_out)?;
@@ -246,8 +245,7 @@ fn run_fixture(a: ReplayFixtureArgs) -> Result<()> {
         std::fs::create_dir_all(d)?;
     }
     let json = serde_json::json!({"cases": rows, "within_2px": within, "total": cases.len()});
-    std::fs::write(&a.out, serde_json::to_string_pretty(&json)?)
-        .with_context(|| format!("writing {}", a.out.display()))?;
+    ipso_envs::atomic::write(&a.out, serde_json::to_string_pretty(&json)?)?;
     println!("wrote {}", a.out.display());
     Ok(())
 }

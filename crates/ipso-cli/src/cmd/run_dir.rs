@@ -5,7 +5,7 @@
 
 use anyhow::{Context, Result, bail};
 use ipso_eval::maze::{TimingSummary, TrialTiming};
-use ipso_eval::results::{TrialLine, resume_jsonl};
+use ipso_eval::results::{Duplicates, TrialLine, resume_jsonl, resume_jsonl_with};
 use ipso_policy::DiffusionPolicy;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
@@ -61,8 +61,11 @@ where
 {
     let mut done: Vec<R> = resume_jsonl(&out.join("results.jsonl"), |_| true)?;
     let on_disk: Vec<usize> = done.iter().map(|r| r.trial()).collect();
-    let mut timings: Vec<TrialTiming> =
-        resume_jsonl(&out.join("timing.jsonl"), |t| on_disk.contains(&t))?;
+    let mut timings: Vec<TrialTiming> = resume_jsonl_with(
+        &out.join("timing.jsonl"),
+        |t| on_disk.contains(&t),
+        Duplicates::KeepFirst,
+    )?;
     done.retain(|r| r.trial() < trials);
     timings.retain(|t| t.trial < trials);
     if !done.is_empty() {
@@ -185,8 +188,8 @@ pub fn check_same_settings(out: &Path, identity: &serde_json::Value) -> Result<(
             );
         }
     }
-    std::fs::write(&path, serde_json::to_string_pretty(&identity)?)
-        .with_context(|| format!("cannot write {}", path.display()))
+    ipso_envs::atomic::write(&path, serde_json::to_string_pretty(&identity)?)?;
+    Ok(())
 }
 
 /// The top-level keys whose values differ between two identities (present in one only
@@ -211,10 +214,10 @@ fn differing_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
     keys
 }
 
-/// Write `text` to `out/name`, naming the file when that fails.
+/// Write `text` to `out/name` atomically, naming the file when that fails.
 fn write_in(out: &Path, name: &str, text: &str) -> Result<()> {
-    let path = out.join(name);
-    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
+    ipso_envs::atomic::write(out.join(name), text)?;
+    Ok(())
 }
 
 /// Write `summary.json` and `timing.json` (the wall-time summary of `timings`) into `out`;

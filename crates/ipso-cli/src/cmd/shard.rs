@@ -135,12 +135,12 @@ pub fn merge_column(shards: &[PathBuf], column: &str, out: &Path) -> Result<()> 
         }
         let text: String = lines.iter().map(|(_, l)| format!("{l}\n")).collect();
         let file = target.join(name);
-        std::fs::write(&file, text).with_context(|| format!("cannot write {}", file.display()))?;
+        ipso_envs::atomic::write(&file, text)?;
     }
     let file = target.join("methods.json");
     let id = identity.expect("at least one shard");
-    std::fs::write(&file, serde_json::to_string_pretty(&id)?)
-        .with_context(|| format!("cannot write {}", file.display()))
+    ipso_envs::atomic::write(&file, serde_json::to_string_pretty(&id)?)?;
+    Ok(())
 }
 
 #[cfg(test)]

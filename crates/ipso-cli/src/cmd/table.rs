@@ -132,6 +132,7 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
             a.seed
         ))
     });
+    let _lock = super::run_lock::lock_run_dir("--out", &out)?;
     if !a.obstacles.starts_with("policy-path") {
         anyhow::bail!(
             "--obstacles `{}` is not a placement (use `policy-path` or `policy-path-nearest`)",
@@ -231,7 +232,7 @@ fn report_timing(out: &Path, placement: &str) -> Result<()> {
     }
     eprintln!("{:>width$}: {total:7.1} s", "whole table");
     all.insert("total_s".to_string(), json!(total));
-    std::fs::write(out.join("timing.json"), serde_json::to_string_pretty(&all)?)?;
+    ipso_envs::atomic::write(out.join("timing.json"), serde_json::to_string_pretty(&all)?)?;
     Ok(())
 }
 

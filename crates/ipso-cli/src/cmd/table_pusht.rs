@@ -205,6 +205,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/table/pusht-s{}", a.seed)));
+    let _lock = super::run_lock::lock_run_dir("--out", &out)?;
     let mut cells = Vec::new();
     let mut total = 0.0;
     let mut timing = serde_json::Map::new();
@@ -277,7 +278,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
     let md = markdown_table(&title, &header, &cells);
     write_table(&out, "pusht", a.seed, &md, &cells)?;
     timing.insert("total_s".to_string(), json!(total));
-    std::fs::write(
+    ipso_envs::atomic::write(
         out.join("timing.json"),
         serde_json::to_string_pretty(&timing)?,
     )?;

@@ -84,6 +84,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         "command": std::env::args().collect::<Vec<_>>().join(" "),
     });
     let mut trainer = Trainer::new(file.train, &episodes, provenance)?;
+    let _lock = super::run_lock::lock_run_dir("--out", &out)?;
     eprintln!(
         "training {} steps on {} windows -> {}",
         trainer.config().steps,

@@ -131,7 +131,7 @@ pub fn write_demo_info(store: &Path, info: &MazeDemoInfo) -> Result<(), DemoErro
         serde_json::to_value(info).map_err(|e| err(e.to_string()))?,
     );
     let text = serde_json::to_string_pretty(&attrs).map_err(|e| err(e.to_string()))?;
-    std::fs::write(&path, text).map_err(|e| err(e.to_string()))
+    crate::atomic::write(&path, text).map_err(|e| err(e.to_string()))
 }
 
 /// The generator settings of a store, or `None` when it has no record.

@@ -60,9 +60,9 @@ fn read(path: &Path) -> Result<Vec<u8>, ModelIoError> {
 
 /// Write a file, naming it on failure.
 fn write(path: &Path, bytes: &[u8]) -> Result<(), ModelIoError> {
-    std::fs::write(path, bytes).map_err(|cause| ModelIoError::Io {
+    ipso_data::atomic::write(path, bytes).map_err(|e| ModelIoError::Io {
         path: path.to_path_buf(),
-        cause,
+        cause: e.source,
     })
 }
 
@@ -102,8 +102,9 @@ pub fn save(model: &LearnedDynamics, dir: &Path) -> Result<(), ModelIoError> {
                 .map_err(|e| invalid(&path, e.to_string()))
         })
         .collect::<Result<_, _>>()?;
-    safetensors::tensor::serialize_to_file(views, None, &path)
-        .map_err(|e| invalid(&path, e.to_string()))
+    let bytes =
+        safetensors::tensor::serialize(views, None).map_err(|e| invalid(&path, e.to_string()))?;
+    write(&path, &bytes)
 }
 
 /// Pretty JSON of a saved struct.

@@ -246,20 +246,18 @@ pub fn side_by_side(panels: &[image::RgbImage], gap: u32) -> image::RgbImage {
     out
 }
 
-/// Write an image as PNG (whatever the file's extension); missing parent directories are
-/// created.
+/// Write an image as PNG (whatever the file's extension) through [`crate::atomic`]; missing
+/// parent directories are created and no partial file is left.
 pub fn save_image_png(img: &image::RgbImage, path: impl AsRef<Path>) -> Result<(), RenderError> {
     let path = path.as_ref();
     let err = |e: &dyn std::fmt::Display| RenderError::Write {
         path: path.display().to_string(),
         reason: e.to_string(),
     };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
-    }
-    let file = std::fs::File::create(path).map_err(|e| err(&e))?;
-    let enc = image::codecs::png::PngEncoder::new(std::io::BufWriter::new(file));
-    img.write_with_encoder(enc).map_err(|e| err(&e))
+    let mut bytes = Vec::new();
+    let enc = image::codecs::png::PngEncoder::new(&mut bytes);
+    img.write_with_encoder(enc).map_err(|e| err(&e))?;
+    crate::atomic::write(path, bytes).map_err(|e| err(&e.source))
 }
 
 #[cfg(test)]

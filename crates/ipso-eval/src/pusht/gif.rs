@@ -8,7 +8,7 @@ use ipso_envs::pusht::render::{Scene, render_frame};
 use ipso_envs::pusht::{Obstacle, Pose, PushTParams};
 use std::path::Path;
 
-/// Write `scenes` as a GIF (missing parent directories are created).
+/// Write `scenes` as a GIF, atomically (missing parent directories are created).
 pub fn write_gif(
     params: &PushTParams,
     goal: Pose,
@@ -64,12 +64,15 @@ pub fn write_gif_side_by_side(
             Frame::from_parts(img, 0, 0, Delay::from_numer_denom_ms(100, 1))
         })
         .collect();
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)?;
+    // Encode in memory (the encoder writes its trailer when dropped, unchecked), then write
+    // the bytes atomically: a failed write leaves no partial GIF and names the file.
+    let mut bytes = Vec::new();
+    {
+        let mut enc = GifEncoder::new_with_speed(&mut bytes, 20);
+        enc.set_repeat(Repeat::Infinite)
+            .map_err(std::io::Error::other)?;
+        enc.encode_frames(frames).map_err(std::io::Error::other)?;
     }
-    let file = std::fs::File::create(path)?;
-    let mut enc = GifEncoder::new_with_speed(file, 20);
-    enc.set_repeat(Repeat::Infinite)
-        .map_err(std::io::Error::other)?;
-    enc.encode_frames(frames).map_err(std::io::Error::other)
+    ipso_envs::atomic::write(path, bytes)
+        .map_err(|e| std::io::Error::new(e.source.kind(), e.to_string()))
 }

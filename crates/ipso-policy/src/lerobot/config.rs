@@ -314,5 +314,5 @@ pub fn config_json(cfg: &LeRobotConfig) -> Value {
 /// Write `value` as pretty JSON to `path`.
 pub(crate) fn write_json(path: &Path, value: &Value) -> Result<()> {
     let body = serde_json::to_string_pretty(value).expect("JSON values serialise");
-    std::fs::write(path, body).map_err(io_err(path))
+    crate::error::write_file(path, body)
 }

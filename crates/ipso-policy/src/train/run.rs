@@ -51,6 +51,35 @@ struct LogLine {
     elapsed_s: f64,
 }
 
+/// Where the previous checkpoint waits while a new one replaces it.
+pub fn aside_dir(ckpt: &Path) -> PathBuf {
+    ckpt.with_extension("old")
+}
+
+/// Keep the lines of `train_log.jsonl` up to step `upto` (those a resume will not redo, a
+/// line cut off by a kill dropped), rewriting the file atomically when anything is dropped,
+/// so that every step is logged once.
+fn trim_log(path: &Path, upto: usize) -> Result<()> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io_err(path)(e)),
+    };
+    let mut kept = String::new();
+    for line in text.split_inclusive('\n') {
+        let step = serde_json::from_str::<serde_json::Value>(line)
+            .ok()
+            .and_then(|v| v.get("step").and_then(|s| s.as_u64()));
+        if line.ends_with('\n') && step.is_some_and(|s| s as usize <= upto) {
+            kept.push_str(line);
+        }
+    }
+    if kept.len() != text.len() {
+        crate::error::write_file(path, kept)?;
+    }
+    Ok(())
+}
+
 /// Checkpoint directory of a run.
 pub fn checkpoint_dir(out: &Path) -> PathBuf {
     out.join("checkpoint")
@@ -69,6 +98,11 @@ pub fn snapshot_dir(out: &Path, step: usize) -> PathBuf {
 /// Run (or resume) training until the configured steps or `opts.stop_at`.
 pub fn run_training(trainer: &mut Trainer<'_>, opts: &RunOptions) -> Result<TrainReport> {
     let ckpt = checkpoint_dir(&opts.out_dir);
+    let aside = aside_dir(&ckpt);
+    if !ckpt.exists() && aside.exists() {
+        // Killed while replacing the checkpoint: the previous one is whole.
+        std::fs::rename(&aside, &ckpt).map_err(io_err(&ckpt))?;
+    }
     if ckpt.exists() {
         if !opts.resume {
             return Err(PolicyError::Config(format!(
@@ -81,6 +115,7 @@ pub fn run_training(trainer: &mut Trainer<'_>, opts: &RunOptions) -> Result<Trai
     }
     std::fs::create_dir_all(&opts.out_dir).map_err(io_err(&opts.out_dir))?;
     let log_path = opts.out_dir.join("train_log.jsonl");
+    trim_log(&log_path, trainer.step())?;
     let mut log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -129,7 +164,10 @@ pub fn run_training(trainer: &mut Trainer<'_>, opts: &RunOptions) -> Result<Trai
             val_loss: line_val,
             elapsed_s: started.elapsed().as_secs_f64(),
         };
-        writeln!(log, "{}", serde_json::to_string(&line).expect("serialises"))
+        // One whole line per write on an unbuffered file: a failure is seen at once.
+        let text = serde_json::to_string(&line).expect("serialises") + "\n";
+        log.write_all(text.as_bytes())
+            .and_then(|()| log.flush())
             .map_err(io_err(&log_path))?;
         if line_val.is_some() && !opts.progress {
             eprintln!(

@@ -336,15 +336,25 @@ impl<'a> Trainer<'a> {
             config: self.cfg.clone(),
         };
         let path = tmp.join(TRAINER_FILE);
-        std::fs::write(
+        crate::error::write_file(
             &path,
             serde_json::to_string_pretty(&record).expect("serialises"),
-        )
-        .map_err(io_err(&path))?;
+        )?;
+        // The old checkpoint is moved aside, not deleted, until the new one is in place: a
+        // kill in between leaves one whole checkpoint ([`super::run::run_training`] restores
+        // an aside one).
+        let aside = super::run::aside_dir(dir);
         if dir.exists() {
-            std::fs::remove_dir_all(dir).map_err(io_err(dir))?;
+            if aside.exists() {
+                std::fs::remove_dir_all(&aside).map_err(io_err(&aside))?;
+            }
+            std::fs::rename(dir, &aside).map_err(io_err(dir))?;
         }
-        std::fs::rename(&tmp, dir).map_err(io_err(dir))
+        std::fs::rename(&tmp, dir).map_err(io_err(dir))?;
+        if aside.exists() {
+            std::fs::remove_dir_all(&aside).map_err(io_err(&aside))?;
+        }
+        Ok(())
     }
 
     /// Restore weights, optimiser state and step from a checkpoint written by
