@@ -315,3 +315,49 @@ fn train_log_has_each_step_once_after_a_kill_and_resume() {
     assert_eq!(steps, [1, 2, 3, 4, 5, 6]);
     assert!(!out.join("checkpoint.old").exists());
 }
+
+#[test]
+fn counts_and_sizes_out_of_bounds_are_clear_errors() {
+    let (code, _, err) = ipso(&["eval", "maze", "--trials", "1000000000000"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("--trials") && err.contains("at most 1000000"),
+        "{err}"
+    );
+    let (code, _, err) = ipso(&["eval", "pusht", "--trials", "1", "--jobs", "100000"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("--jobs") && err.contains("at most 1024"),
+        "{err}"
+    );
+    let config = root().join("configs/maze_policy_fourier.toml");
+    let out = scratch("bounds").join("run");
+    for (set, says) in [
+        ("train.network.down_dims=[32,0,128]", "channel width of 0"),
+        (
+            "train.optim.lr=1e30",
+            "optim.lr must be in (0, 1], got 1000000000000000000000000000000",
+        ),
+        (
+            "train.batch_size=100000000",
+            "batch_size 100000000 must be at most 65536",
+        ),
+        (
+            "train.steps=1000000000000",
+            "steps 1000000000000 must be at most",
+        ),
+    ] {
+        let (code, _, err) = ipso(&[
+            "train",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            set,
+        ]);
+        assert_eq!(code, 1, "{set}: {err}");
+        assert!(err.contains(says), "{set}: {err}");
+        assert!(!out.exists(), "{set}: the run directory was made");
+    }
+}

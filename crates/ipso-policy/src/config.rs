@@ -66,6 +66,12 @@ impl UnetConfig {
             ));
         }
         for &d in &self.down_dims {
+            if d == 0 {
+                return Err(format!(
+                    "down_dims {:?}: a channel width of 0 builds no network",
+                    self.down_dims
+                ));
+            }
             if self.n_groups == 0 || !d.is_multiple_of(self.n_groups) {
                 return Err(format!(
                     "channel width {d} is not divisible by n_groups {}",

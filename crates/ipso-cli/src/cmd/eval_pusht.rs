@@ -60,7 +60,7 @@ pub struct EvalPushTArgs {
     pub obstacles: String,
     /// Trials run at the same time (threads of one pool, which the models' own parallel work
     /// shares); results stay in trial order.
-    #[arg(long, default_value_t = 2, value_parser = super::at_least_one)]
+    #[arg(long, default_value_t = 2, value_parser = super::jobs_count)]
     pub jobs: usize,
     /// Write GIFs of the first --render-count trials into this directory.
     #[arg(long)]

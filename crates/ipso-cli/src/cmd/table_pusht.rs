@@ -30,7 +30,7 @@ pub struct TablePushTArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Trials run at the same time.
-    #[arg(long, default_value_t = 2, value_parser = super::at_least_one)]
+    #[arg(long, default_value_t = 2, value_parser = super::jobs_count)]
     pub jobs: usize,
     /// Output directory (per-column results, table.md, table.json, timing.json).
     #[arg(long)]

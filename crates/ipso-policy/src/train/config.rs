@@ -37,6 +37,12 @@ impl Default for NetworkConfig {
     }
 }
 
+/// The most training steps a config may ask for (checked before anything is allocated).
+pub const MAX_STEPS: usize = 100_000_000;
+
+/// The largest batch a config may ask for (checked before anything is allocated).
+pub const MAX_BATCH_SIZE: usize = 65_536;
+
 /// Everything that defines a training run (one TOML file under `configs/`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -167,6 +173,15 @@ impl TrainConfig {
         self.obs_features.validate()?;
         if self.steps == 0 || self.batch_size == 0 {
             return Err("steps and batch_size must be positive".into());
+        }
+        if self.steps > MAX_STEPS {
+            return Err(format!("steps {} must be at most {MAX_STEPS}", self.steps));
+        }
+        if self.batch_size > MAX_BATCH_SIZE {
+            return Err(format!(
+                "batch_size {} must be at most {MAX_BATCH_SIZE}",
+                self.batch_size
+            ));
         }
         if !(0.0..1.0).contains(&self.val_fraction) {
             return Err(format!(

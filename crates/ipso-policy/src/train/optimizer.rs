@@ -47,9 +47,9 @@ impl OptimConfig {
         let finite = |v: f64| v.is_finite();
         let checks = [
             (
-                finite(self.lr) && self.lr > 0.0,
+                finite(self.lr) && self.lr > 0.0 && self.lr <= 1.0,
                 "optim.lr",
-                "must be positive",
+                "must be in (0, 1]",
             ),
             (
                 finite(self.beta1) && (0.0..1.0).contains(&self.beta1),
@@ -85,9 +85,24 @@ impl OptimConfig {
             ),
         ];
         match checks.iter().find(|c| !c.0) {
-            Some((_, name, rule)) => Err(format!("{name} {rule}")),
+            Some((_, name, rule)) => Err(format!("{name} {rule}{}", self.value_of(name))),
             None => Ok(()),
         }
+    }
+
+    /// `, got V` for the setting `name` (as the user wrote it in the config).
+    fn value_of(&self, name: &str) -> String {
+        let v = match name {
+            "optim.lr" => self.lr,
+            "optim.beta1" => self.beta1,
+            "optim.beta2" => self.beta2,
+            "optim.eps" => self.eps,
+            "optim.weight_decay" => self.weight_decay,
+            "optim.ema_power" => self.ema_power,
+            "optim.ema_max" => self.ema_max,
+            _ => return String::new(),
+        };
+        format!(", got {v}")
     }
 
     /// Learning rate after `step` completed steps of `total`: linear warm-up from 0, then a
