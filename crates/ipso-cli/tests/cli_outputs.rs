@@ -361,3 +361,64 @@ fn counts_and_sizes_out_of_bounds_are_clear_errors() {
         assert!(!out.exists(), "{set}: the run directory was made");
     }
 }
+
+#[test]
+fn a_normaliser_with_min_above_max_is_refused_on_load() {
+    let dir = scratch("normaliser");
+    let policy = dir.join("policy");
+    std::fs::create_dir_all(&policy).unwrap();
+    for f in std::fs::read_dir(root().join("models/maze")).unwrap() {
+        let p = f.unwrap().path();
+        std::fs::copy(&p, policy.join(p.file_name().unwrap())).unwrap();
+    }
+    let meta = policy.join("policy.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&meta).unwrap()).unwrap();
+    v["obs_normalizer"]["min"][2] = serde_json::json!(9.0);
+    std::fs::write(&meta, v.to_string()).unwrap();
+    let out = dir.join("run");
+    let (code, _, err) = ipso(&[
+        "eval",
+        "maze",
+        "--policy",
+        policy.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("obs_normalizer: dimension 2: min 9 is above max 7"),
+        "{err}"
+    );
+}
+
+#[test]
+fn resuming_with_fewer_trials_says_so_in_the_summary() {
+    let out = scratch("fewer").join("run");
+    let run = |n: &str| {
+        ipso(&[
+            "eval",
+            "maze",
+            "--method",
+            "policy",
+            "--trials",
+            n,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    assert_eq!(run("4").0, 0);
+    let lone = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    assert!(!lone.contains("results_on_disk"), "{lone}");
+    let (code, _, err) = run("2");
+    assert_eq!(code, 0, "{err}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["trials"], 2);
+    assert_eq!(s["results_on_disk"], 4);
+    assert!(err.contains("results.jsonl keeps all 4"), "{err}");
+    let lines = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 4, "no finished trial is lost");
+}

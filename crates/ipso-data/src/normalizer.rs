@@ -41,6 +41,28 @@ impl MinMaxNormalizer {
         Ok(Self { min, max })
     }
 
+    /// Check a loaded normaliser: as many minima as maxima, all finite, and min <= max in every
+    /// dimension (min == max is a constant dimension, which is only shifted, as LeRobot does; a
+    /// min above its max can only come from a broken or hand-edited file).
+    pub fn check(&self) -> Result<(), String> {
+        if self.min.len() != self.max.len() {
+            return Err(format!(
+                "{} minima but {} maxima",
+                self.min.len(),
+                self.max.len()
+            ));
+        }
+        for (j, (lo, hi)) in self.min.iter().zip(&self.max).enumerate() {
+            if !lo.is_finite() || !hi.is_finite() {
+                return Err(format!("dimension {j}: min {lo} / max {hi} is not finite"));
+            }
+            if lo > hi {
+                return Err(format!("dimension {j}: min {lo} is above max {hi}"));
+            }
+        }
+        Ok(())
+    }
+
     /// Width of the vectors this normaliser handles.
     pub fn dim(&self) -> usize {
         self.min.len()

@@ -68,6 +68,13 @@ impl PolicyMeta {
                 self.unet.cond_dim
             )));
         }
+        for (name, n) in [
+            ("obs_normalizer", &self.obs_normalizer),
+            ("action_normalizer", &self.action_normalizer),
+        ] {
+            n.check()
+                .map_err(|e| PolicyError::Config(format!("{name}: {e}")))?;
+        }
         if self.obs_normalizer.dim() != self.obs_dim
             || self.action_normalizer.dim() != self.unet.action_dim
         {

@@ -306,7 +306,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
             .filter(|r| r.reason.as_deref() == Some(why))
             .count()
     };
-    let summary = json!({
+    let mut summary = json!({
         "method": a.method,
         "obstacles": a.obstacles,
         "layout": a.layout,
@@ -317,6 +317,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         "mean_steps": done.iter().map(|r| r.steps as f64).sum::<f64>() / done.len().max(1) as f64,
         "policy": a.policy.display().to_string(),
     });
+    super::run_dir::note_results_on_disk(&mut summary, on_disk.len(), a.trials);
     let timing = write_summaries(&out, &summary, &timings)?;
     eprintln!(
         "{successes}/{} successes; {:.1} s of trials; median planner call {}; results in {}",

@@ -253,7 +253,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     let Resumed {
         mut done,
         mut timings,
-        ..
+        on_disk,
     } = resume_run::<PushTTrialRecord>(&out, a.trials)?;
     let finished: Vec<usize> = done.iter().map(|r| r.trial).collect();
     let trials = make_pusht_trials(a.trials, a.seed, seeds, sampler.as_ref())?;
@@ -337,7 +337,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     bar.finish_and_clear();
     done.sort_by_key(|r| r.trial);
     let score = PushTScore::of(&done, PushTParams::default().success_threshold);
-    let summary = json!({
+    let mut summary = json!({
         "task": "pusht",
         "method": a.method,
         "obstacles": a.obstacles,
@@ -351,6 +351,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "mean_steps": score.mean_steps,
         "policy": a.policy.display().to_string(),
     });
+    super::run_dir::note_results_on_disk(&mut summary, on_disk.len(), a.trials);
     let timing = write_summaries(&out, &summary, &timings)?;
     eprintln!(
         "{}/{} successes, mean max coverage {:.3} (mean max reward {:.3}); {:.1} s of trials; results in {}",

@@ -220,6 +220,23 @@ fn write_in(out: &Path, name: &str, text: &str) -> Result<()> {
     Ok(())
 }
 
+/// When `results.jsonl` holds more trials (`on_disk`) than this run's `--trials` counts, say so
+/// in the summary (`results_on_disk`, `note`) and on stderr, so that the summary and the file
+/// beside it never disagree silently; otherwise the summary is left as it is.
+pub fn note_results_on_disk(summary: &mut serde_json::Value, on_disk: usize, trials: usize) {
+    if on_disk <= trials {
+        return;
+    }
+    let note = format!(
+        "this summary covers trials 0..{trials} (--trials {trials}); results.jsonl keeps all {on_disk} finished trials"
+    );
+    eprintln!("note: {note}");
+    if let Some(map) = summary.as_object_mut() {
+        map.insert("results_on_disk".into(), on_disk.into());
+        map.insert("note".into(), note.into());
+    }
+}
+
 /// Write `summary.json` and `timing.json` (the wall-time summary of `timings`) into `out`;
 /// returns the timing summary.
 pub fn write_summaries(
