@@ -68,6 +68,6 @@ pub(crate) fn write_policy_dir(
             serde_json::to_string_pretty(&v).expect("meta serialises")
         }
     };
-    std::fs::write(&meta_path, text).map_err(io_err(&meta_path))?;
+    crate::error::write_file(&meta_path, text)?;
     write_weights(dir, &tensors, SHARD_BYTES)
 }

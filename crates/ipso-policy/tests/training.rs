@@ -120,6 +120,35 @@ fn resumed_run_equals_uninterrupted_run() {
 }
 
 #[test]
+fn a_checkpoint_of_another_format_is_refused_on_resume() {
+    let data = bimodal(20, 0);
+    let cfg = tiny_config(8);
+    let tmp = scratch("format");
+    let mut first = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+    run_training(&mut first, &opts(&tmp, Some(4), false)).unwrap();
+    let record = tmp.join("checkpoint/trainer.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&record).unwrap()).unwrap();
+    assert_eq!(v["format"], 2, "a checkpoint records its format");
+    for (old, shown) in [(serde_json::Value::Null, "none"), (1.into(), "1")] {
+        match &old {
+            serde_json::Value::Null => v.as_object_mut().unwrap().remove("format"),
+            _ => v.as_object_mut().unwrap().insert("format".into(), old.clone()),
+        };
+        std::fs::write(&record, v.to_string()).unwrap();
+        let mut again = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
+        let err = run_training(&mut again, &opts(&tmp, None, true))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(&format!("checkpoint format {shown}, but this build reads format 2")),
+            "{err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
 fn snapshots_keep_the_ema_policy_of_their_step_and_survive_a_resume_with_another_period() {
     let data = bimodal(20, 0);
     let mut cfg = tiny_config(8);

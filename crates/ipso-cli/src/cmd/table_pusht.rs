@@ -30,7 +30,7 @@ pub struct TablePushTArgs {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Trials run at the same time.
-    #[arg(long, default_value_t = 2, value_parser = super::at_least_one)]
+    #[arg(long, default_value_t = 2, value_parser = super::jobs_count)]
     pub jobs: usize,
     /// Output directory (per-column results, table.md, table.json, timing.json).
     #[arg(long)]
@@ -205,6 +205,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/table/pusht-s{}", a.seed)));
+    let _lock = super::run_lock::lock_run_dir("--out", &out)?;
     let mut cells = Vec::new();
     let mut total = 0.0;
     let mut timing = serde_json::Map::new();
@@ -277,7 +278,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
     let md = markdown_table(&title, &header, &cells);
     write_table(&out, "pusht", a.seed, &md, &cells)?;
     timing.insert("total_s".to_string(), json!(total));
-    std::fs::write(
+    ipso_envs::atomic::write(
         out.join("timing.json"),
         serde_json::to_string_pretty(&timing)?,
     )?;

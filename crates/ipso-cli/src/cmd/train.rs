@@ -91,6 +91,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         true => Trainer::new_image(file.train, &episodes, &frames, PUSHT_FRAME, provenance)?,
         false => Trainer::new(file.train, &episodes, provenance)?,
     };
+    let _lock = super::run_lock::lock_run_dir("--out", &out)?;
     eprintln!(
         "training {} steps on {} windows -> {}",
         trainer.config().steps,

@@ -17,9 +17,13 @@ const STATE_FILE: &str = "train_state.safetensors";
 /// Name of the trainer description in a checkpoint directory.
 const TRAINER_FILE: &str = "trainer.json";
 
+/// Version of the checkpoint layout; a checkpoint of another version is refused on resume.
+pub const CHECKPOINT_FORMAT: u32 = 2;
+
 /// What `trainer.json` records.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct TrainerRecord {
+    format: u32,
     step: usize,
     config: TrainConfig,
 }
@@ -52,19 +56,30 @@ impl Trainer<'_> {
         }
         write_tensor_file(&tmp.join(STATE_FILE), &tensors, None)?;
         let record = TrainerRecord {
+            format: CHECKPOINT_FORMAT,
             step: self.state.step,
             config: self.cfg.clone(),
         };
         let path = tmp.join(TRAINER_FILE);
-        std::fs::write(
+        crate::error::write_file(
             &path,
             serde_json::to_string_pretty(&record).expect("serialises"),
-        )
-        .map_err(io_err(&path))?;
+        )?;
+        // The old checkpoint is moved aside, not deleted, until the new one is in place: a
+        // kill in between leaves one whole checkpoint ([`super::run::run_training`] restores
+        // an aside one).
+        let aside = super::run::aside_dir(dir);
         if dir.exists() {
-            std::fs::remove_dir_all(dir).map_err(io_err(dir))?;
+            if aside.exists() {
+                std::fs::remove_dir_all(&aside).map_err(io_err(&aside))?;
+            }
+            std::fs::rename(dir, &aside).map_err(io_err(dir))?;
         }
-        std::fs::rename(&tmp, dir).map_err(io_err(dir))
+        std::fs::rename(&tmp, dir).map_err(io_err(dir))?;
+        if aside.exists() {
+            std::fs::remove_dir_all(&aside).map_err(io_err(&aside))?;
+        }
+        Ok(())
     }
 
     /// Restore weights, optimiser state and step from a checkpoint written by
@@ -72,11 +87,21 @@ impl Trainer<'_> {
     pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
         let path = dir.join(TRAINER_FILE);
         let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
-        let record: TrainerRecord =
-            serde_json::from_str(&text).map_err(|e| PolicyError::Parse {
-                path: path.clone(),
-                msg: e.to_string(),
-            })?;
+        let parse = |e: serde_json::Error| PolicyError::Parse {
+            path: path.clone(),
+            msg: e.to_string(),
+        };
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(parse)?;
+        let format = value.get("format").and_then(|f| f.as_u64());
+        if format != Some(u64::from(CHECKPOINT_FORMAT)) {
+            let found = format.map_or("none".to_string(), |f| f.to_string());
+            return Err(PolicyError::Config(format!(
+                "{}: checkpoint format {found}, but this build reads format {CHECKPOINT_FORMAT}; \
+                 it was written by another version of ipso: train into a fresh --out",
+                path.display()
+            )));
+        }
+        let record: TrainerRecord = serde_json::from_value(value).map_err(parse)?;
         if !self.cfg.resumes(&record.config) {
             return Err(PolicyError::Config(format!(
                 "{}: the checkpoint was written with another training config; resume needs the same one",
