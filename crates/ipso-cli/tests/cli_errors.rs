@@ -179,6 +179,59 @@ fn eval_pusht_rejects_bad_options_and_a_maze_policy() {
 }
 
 #[test]
+fn tables_refuse_unknown_placements_and_bad_seed_lists() {
+    let dir = scratch("table-args");
+    let out = dir.join("t");
+    let out = out.to_str().unwrap();
+    for (args, code, needle) in [
+        (
+            &["table", "maze", "--obstacles", "anywhere", "--out", out][..],
+            1,
+            "`anywhere` is not a placement",
+        ),
+        (
+            &[
+                "table",
+                "maze",
+                "--obstacles",
+                "horizon,horizon",
+                "--out",
+                out,
+            ],
+            1,
+            "`horizon` is given twice",
+        ),
+        (
+            &["table", "maze", "--obstacles", "none", "--out", out],
+            1,
+            "`none` is not a placement",
+        ),
+        (&["table", "maze", "--seeds", ""], 2, "not a seed list"),
+        (
+            &["table", "maze", "--seeds", "0,1,0"],
+            2,
+            "seed 0 is given twice",
+        ),
+        (&["table", "pusht", "--seeds", "1,,2"], 2, "not a seed list"),
+        (
+            &["table", "pusht", "--seeds", "3,3"],
+            2,
+            "seed 3 is given twice",
+        ),
+        (
+            &["table", "maze", "--seed", "1", "--seeds", "0,1"],
+            2,
+            "cannot be used with",
+        ),
+    ] {
+        let (got, err) = ipso(args);
+        assert_eq!(got, code, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+    assert!(!dir.join("t").join("s0").exists(), "nothing ran");
+}
+
+#[test]
 fn counts_of_zero_are_usage_errors() {
     // Zero trials would run nothing and print empty averages; zero jobs would run nothing.
     for args in [

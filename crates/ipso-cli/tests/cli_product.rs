@@ -60,7 +60,16 @@ fn the_pusht_demo_writes_policy_and_ipso_side_by_side() {
 fn sharded_tables_merge_into_the_results_of_a_single_run() {
     let dir = scratch("shards");
     let path = |n: &str| dir.join(n).to_string_lossy().into_owned();
-    let base = ["table", "maze", "--trials", "3", "--seed", "11"];
+    let base = [
+        "table",
+        "maze",
+        "--trials",
+        "3",
+        "--seeds",
+        "11,12",
+        "--obstacles",
+        "horizon",
+    ];
     let run = |extra: &[&str]| {
         let (code, _, err) = ipso(&[&base[..], extra].concat());
         assert_eq!(code, 0, "{err}");
@@ -70,19 +79,25 @@ fn sharded_tables_merge_into_the_results_of_a_single_run() {
     run(&["--shard", "1/2", "--out", &path("b")]);
     run(&["--merge", &path("a"), &path("b"), "--out", &path("merged")]);
     let mut columns = 0;
-    for entry in std::fs::read_dir(dir.join("single")).unwrap() {
-        let col = entry.unwrap().path();
-        if !col.is_dir() {
-            continue;
+    for seed in ["s11", "s12"] {
+        for entry in std::fs::read_dir(dir.join("single").join(seed)).unwrap() {
+            let col = entry.unwrap().path();
+            let name = col.file_name().unwrap();
+            let single = std::fs::read(col.join("results.jsonl")).unwrap();
+            let merged = std::fs::read(
+                dir.join("merged")
+                    .join(seed)
+                    .join(name)
+                    .join("results.jsonl"),
+            )
+            .unwrap();
+            assert_eq!(single, merged, "{seed}/{name:?}");
+            assert_eq!(String::from_utf8_lossy(&single).lines().count(), 3);
+            columns += 1;
         }
-        let name = col.file_name().unwrap();
-        let single = std::fs::read(col.join("results.jsonl")).unwrap();
-        let merged = std::fs::read(dir.join("merged").join(name).join("results.jsonl")).unwrap();
-        assert_eq!(single, merged, "{name:?}");
-        assert_eq!(String::from_utf8_lossy(&single).lines().count(), 3);
-        columns += 1;
     }
-    assert_eq!(columns, 7);
+    // Seven columns under the horizon protocol and the policy without obstacle, two seeds.
+    assert_eq!(columns, 16);
     let table = |d: &str| std::fs::read_to_string(dir.join(d).join("table.json")).unwrap();
     assert_eq!(table("single"), table("merged"));
     // A shard's own table says which shard it is.

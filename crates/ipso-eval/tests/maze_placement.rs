@@ -64,3 +64,49 @@ fn placements_are_free_path_cells_within_the_horizon_and_seeded() {
         .count();
     assert!(differ > 0, "the uniform draw never left the nearest cell");
 }
+
+#[test]
+fn horizon_placement_draws_free_cells_within_one_horizon_and_records_blocking() {
+    use ipso_envs::maze::path::bfs_distances;
+    use ipso_eval::maze::{HORIZON_SPEED, horizon_moves, placed_trials};
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/maze");
+    let policy = DiffusionPolicy::load(std::path::Path::new(dir)).expect("shipped maze policy");
+    // The speed is the demonstration generator's mean cruise speed.
+    let demo = ipso_data::maze_demos::MazeDemoParams::default();
+    assert!((HORIZON_SPEED - (demo.speed.0 + demo.speed.1) / 2.0).abs() < 1e-12);
+    // 32-step sequences with 2 observation steps: 31 predicted steps × 0.14 = 4.34 → 4 moves.
+    let moves = horizon_moves(&policy);
+    assert_eq!(moves, 4);
+    let layout = MazeLayout::large();
+    let n = 40;
+    let placement = Placement::Horizon { moves };
+    let trials = placed_trials(&layout, &policy, n, 5, placement).unwrap();
+    assert_eq!(
+        trials,
+        placed_trials(&layout, &policy, n, 5, placement).unwrap()
+    );
+    let mut blocking = 0;
+    for t in &trials {
+        let (s, g, c) = (t.trial.start, t.trial.goal, t.cell);
+        assert!(
+            layout.is_free(c) && c != s && c != g,
+            "trial {}",
+            t.trial.index
+        );
+        assert!(reachable_avoiding(&layout, s, g, &[c]));
+        let d = bfs_distances(&layout, s)[c.0 * layout.cols() + c.1];
+        assert!(
+            d.is_some_and(|d| (1..=moves).contains(&d)),
+            "{c:?} is {d:?} moves away"
+        );
+        blocking += usize::from(t.blocks_policy);
+    }
+    // Some cells lie on the policy's predicted path and most do not.
+    assert!(
+        blocking > 0 && blocking < n / 2,
+        "{blocking} of {n} block the policy"
+    );
+    // The path placements always block the policy's predicted path.
+    let path = placed_trials(&layout, &policy, 8, 5, Placement::Uniform).unwrap();
+    assert!(path.iter().all(|t| t.blocks_policy));
+}

@@ -133,7 +133,10 @@ fn a_checkpoint_of_another_format_is_refused_on_resume() {
     for (old, shown) in [(serde_json::Value::Null, "none"), (1.into(), "1")] {
         match &old {
             serde_json::Value::Null => v.as_object_mut().unwrap().remove("format"),
-            _ => v.as_object_mut().unwrap().insert("format".into(), old.clone()),
+            _ => v
+                .as_object_mut()
+                .unwrap()
+                .insert("format".into(), old.clone()),
         };
         std::fs::write(&record, v.to_string()).unwrap();
         let mut again = Trainer::new(cfg.clone(), &data, serde_json::Value::Null).unwrap();
@@ -141,7 +144,9 @@ fn a_checkpoint_of_another_format_is_refused_on_resume() {
             .unwrap_err()
             .to_string();
         assert!(
-            err.contains(&format!("checkpoint format {shown}, but this build reads format 2")),
+            err.contains(&format!(
+                "checkpoint format {shown}, but this build reads format 2"
+            )),
             "{err}"
         );
     }

@@ -12,8 +12,8 @@ use clap::Args;
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::{Cell, MazeEnv, MazeLayout, MazeParams, ObstacleSet};
 use ipso_eval::maze::{
-    MazeRunOptions, MazeTrial, Placement, TrialPath, TrialRecord, TrialTiming, TrialTrace,
-    make_trials, obstacle_trials, run_maze_trial,
+    MazeRunOptions, MazeTrial, PlacedTrial, Placement, TrialPath, TrialRecord, TrialTiming,
+    TrialTrace, make_trials, placed_trials, run_maze_trial,
 };
 use ipso_eval::results::{append_jsonl, resume_jsonl};
 use ipso_policy::DiffusionPolicy;
@@ -44,10 +44,12 @@ pub struct EvalMazeArgs {
     /// Layout name (large, medium, umaze) or a layout file.
     #[arg(long, default_value = "large")]
     pub layout: String,
-    /// Run-time obstacles: `none`, `policy-path` (one free cell drawn from the policy's
-    /// predicted path within its horizon, never start or goal, never cutting the goal off —
-    /// start and goal are redrawn when no path cell qualifies; the same for every method) or
-    /// `policy-path-nearest` (the path's first such cell a few steps ahead: harder).
+    /// Run-time obstacles: `none`; `horizon` (the paper's reading: one free cell drawn from
+    /// those within one planning horizon of the start along free cells, whether or not it lies
+    /// on the policy's path); `policy-path` (one free cell drawn from the policy's predicted
+    /// path within its horizon: harder); `policy-path-nearest` (the path's first such cell a
+    /// few steps ahead: harder still). Never start or goal, never cutting the goal off (start
+    /// and goal are redrawn when no cell qualifies); the same for every method.
     #[arg(long, default_value = "none")]
     pub obstacles: String,
     /// Write one PNG per trial into this directory.
@@ -69,6 +71,9 @@ pub struct EvalMazeArgs {
     #[command(flatten)]
     pub settings: MethodArgs,
 }
+
+/// Values of `--obstacles`.
+pub const OBSTACLES: [&str; 4] = ["none", "horizon", "policy-path", "policy-path-nearest"];
 
 /// Methods `ipso eval maze` knows.
 pub const METHODS: [&str; 5] = ["policy", "planner", "ipso", "phr", "guided"];
@@ -155,16 +160,16 @@ struct Prepared {
 /// Read and check everything the arguments name (placement, layout, policy, settings) and
 /// build the method's controller once, so a bad one fails before any trial runs.
 fn prepare(a: &EvalMazeArgs) -> Result<Prepared> {
-    let placement = match a.obstacles.as_str() {
-        "none" => None,
-        "policy-path" => Some(Placement::Uniform),
-        "policy-path-nearest" => Some(Placement::Nearest),
-        other => bail!(
-            "--obstacles `{other}` is not known (use `none`, `policy-path` or `policy-path-nearest`)"
-        ),
-    };
+    if !OBSTACLES.contains(&a.obstacles.as_str()) {
+        bail!(
+            "--obstacles `{}` is not known (use {})",
+            a.obstacles,
+            OBSTACLES.map(|o| format!("`{o}`")).join(", ")
+        );
+    }
     let layout = MazeLayout::named_or_file(&a.layout)?;
     let policy = load_eval_policy(&a.policy, a.reference_unet, 4, "maze")?;
+    let placement = Placement::named(&a.obstacles, &policy);
     let settings = a.settings.resolve(Task::Maze)?;
     controller(&a.method, &policy, &layout, &[], &settings)?;
     Ok(Prepared {
@@ -233,10 +238,10 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         seed: a.seed,
         keep_samples_every: if a.render.is_some() { 4 } else { 0 },
     };
-    let trials: Vec<(MazeTrial, Option<Cell>)> = match placement {
-        Some(p) => obstacle_trials(&layout, &policy, a.trials, a.seed, p)?
+    let trials: Vec<(MazeTrial, Option<PlacedTrial>)> = match placement {
+        Some(p) => placed_trials(&layout, &policy, a.trials, a.seed, p)?
             .into_iter()
-            .map(|(t, c)| (t, Some(c)))
+            .map(|t| (t.trial, Some(t)))
             .collect(),
         None => make_trials(&layout, a.trials, a.seed)
             .into_iter()
@@ -246,17 +251,18 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
     let owned = |t: usize| a.shard.is_none_or(|s| s.owns(t));
     let total = (0..a.trials).filter(|&t| owned(t)).count();
     let bar = super::progress::trials_bar(total, done.len(), &format!("maze {}", a.method));
-    for (trial, obstacle) in trials {
+    for (trial, placed) in trials {
         if !owned(trial.index) || done.iter().any(|r| r.trial == trial.index) {
             continue;
         }
         env.clear_obstacles();
-        if let Some(c) = obstacle {
+        let cells: Vec<Cell> = placed.iter().map(|p| p.cell).collect();
+        for &c in &cells {
             env.add_obstacle(c)?;
         }
-        let cells: Vec<(usize, usize)> = obstacle.into_iter().collect();
         let mut ctrl = controller(&a.method, &policy, &layout, &cells, &settings)?;
-        let (record, trace) = run_maze_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
+        let (mut record, trace) = run_maze_trial(&mut env, &trial, ctrl.as_mut(), &opts)?;
+        record.blocks_policy = placed.map(|p| p.blocks_policy);
         bar.suspend(|| {
             eprintln!(
                 "trial {:3}: {:?} -> {:?} {} in {} steps ({:.1} s)",
@@ -317,6 +323,14 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         "mean_steps": done.iter().map(|r| r.steps as f64).sum::<f64>() / done.len().max(1) as f64,
         "policy": a.policy.display().to_string(),
     });
+    if placement.is_some() {
+        let blocking: Vec<&TrialRecord> = done
+            .iter()
+            .filter(|r| r.blocks_policy == Some(true))
+            .collect();
+        summary["blocking_trials"] = json!(blocking.len());
+        summary["blocking_successes"] = json!(blocking.iter().filter(|r| r.success).count());
+    }
     super::run_dir::note_results_on_disk(&mut summary, on_disk.len(), a.trials);
     let timing = write_summaries(&out, &summary, &timings)?;
     eprintln!(

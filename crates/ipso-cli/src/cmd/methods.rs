@@ -12,9 +12,13 @@ use ipso_steer::ipso::IpsoConfig;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-/// The named presets (`--methods NAME`): the extensions the tables use, as shipped in
-/// `configs/methods/`.
-pub const PRESETS: [(&str, &str); 3] = [
+/// The named presets (`--methods NAME`): the paper-literal objective, and the extensions the
+/// tables use, as shipped in `configs/methods/`.
+pub const PRESETS: [(&str, &str); 5] = [
+    (
+        "ipso_literal",
+        include_str!("../../../../configs/methods/ipso_literal.toml"),
+    ),
     (
         "maze_ipso_plus",
         include_str!("../../../../configs/methods/maze_ipso_plus.toml"),
@@ -26,6 +30,10 @@ pub const PRESETS: [(&str, &str); 3] = [
     (
         "pusht_ipso_plus16",
         include_str!("../../../../configs/methods/pusht_ipso_plus16.toml"),
+    ),
+    (
+        "pusht_policy_finish",
+        include_str!("../../../../configs/methods/pusht_policy_finish.toml"),
     ),
 ];
 
@@ -114,7 +122,7 @@ impl MethodSettings {
 pub struct MethodArgs {
     /// Method settings: a TOML file (keys `margin`, `phr_samples`, `swept_agent`, `[ipso]`,
     /// `[ipso.cem]`, `[ipso.alignment]`, `[ipso.extensions]`, `[guided]`) or a preset name
-    /// (maze_ipso_plus, pusht_ipso_plus, pusht_ipso_plus16); defaults for what it leaves out.
+    /// (ipso_literal, maze_ipso_plus, pusht_ipso_plus, pusht_ipso_plus16, pusht_policy_finish); defaults for what it leaves out.
     #[arg(long, value_name = "FILE|PRESET")]
     pub methods: Option<String>,
     /// Override a setting by its dotted key, after the file (repeatable), e.g.

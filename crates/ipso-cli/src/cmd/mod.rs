@@ -14,6 +14,7 @@ pub mod lerobot;
 pub mod methods;
 pub mod overrides;
 pub mod planning_model;
+pub mod pooled;
 pub mod progress;
 pub mod pusht_methods;
 pub mod replay;

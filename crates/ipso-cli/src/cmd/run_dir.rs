@@ -149,7 +149,7 @@ pub fn check_writable_file(flag: &str, file: &Path) -> Result<()> {
 /// The format of run records (`methods.json` and the files beside it): raised whenever what a
 /// run records changes, so a directory written by another version is refused, never resumed
 /// into.
-pub const RUN_FORMAT: u64 = 2;
+pub const RUN_FORMAT: u64 = 3;
 
 /// Record `identity` (method, seed, settings, fingerprints…) with the [`RUN_FORMAT`] in
 /// `out/methods.json`; when the directory already holds results of another format or made with
@@ -250,66 +250,11 @@ pub fn write_summaries(
     Ok(timing)
 }
 
-/// A results table as markdown: a header row of columns, then our row and the paper's. A
-/// column whose cell lists an `extension` (what it uses beyond the paper's method) is marked †,
-/// and a footnote under the table says what each uses.
-pub fn markdown_table(title: &str, columns: &[&str], cells: &[serde_json::Value]) -> String {
-    let row = |f: &dyn Fn(&serde_json::Value) -> String| -> String {
-        cells.iter().map(f).collect::<Vec<_>>().join(" | ")
-    };
-    let uses = |c: &serde_json::Value| -> Vec<String> {
-        c["extension"].as_array().map_or(Vec::new(), |a| {
-            a.iter()
-                .filter_map(|v| v.as_str().map(str::to_string))
-                .collect()
-        })
-    };
-    let heads: Vec<String> = columns
-        .iter()
-        .zip(cells)
-        .map(|(name, c)| {
-            if uses(c).is_empty() {
-                name.to_string()
-            } else {
-                format!("{name} †")
-            }
-        })
-        .collect();
-    let mut md = format!(
-        "| {title} | {} |\n|---|{}\n| ours | {} |\n| paper | {} |\n",
-        heads.join(" | "),
-        "---|".repeat(columns.len()),
-        row(&|c| format!("{}/{}", c["successes"], c["trials"])),
-        row(&|c| c["paper"].as_str().unwrap_or("-").to_string()),
-    );
-    let notes: Vec<String> = columns
-        .iter()
-        .zip(cells)
-        .filter(|(_, c)| !uses(c).is_empty())
-        .map(|(name, c)| format!("{name}: {}", uses(c).join(", ")))
-        .collect();
-    if !notes.is_empty() {
-        md.push_str(&format!(
-            "\n† extension, beyond the paper's method (docs/protocol.md) — {}.\n",
-            notes.join("; ")
-        ));
-    }
-    md
-}
-
-/// Write `table.md` and `table.json` (`{"task", "seed", "rows"}`) into `out` and print the
-/// markdown.
-pub fn write_table(
-    out: &Path,
-    task: &str,
-    seed: u64,
-    md: &str,
-    cells: &[serde_json::Value],
-) -> Result<()> {
+/// Write `table.md` and `table.json` into `out` and print the markdown.
+pub fn write_table(out: &Path, md: &str, table: &serde_json::Value) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     write_in(out, "table.md", md)?;
-    let json = serde_json::json!({"task": task, "seed": seed, "rows": cells});
-    write_in(out, "table.json", &serde_json::to_string_pretty(&json)?)?;
+    write_in(out, "table.json", &serde_json::to_string_pretty(table)?)?;
     println!("{md}");
     eprintln!("written to {}", out.join("table.md").display());
     Ok(())
@@ -318,26 +263,6 @@ pub fn write_table(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn markdown_table_puts_ours_under_the_columns_and_the_paper_below() {
-        let cells = [
-            serde_json::json!({"successes": 9, "trials": 33, "paper": "25/33"}),
-            serde_json::json!({"successes": 0, "trials": 33}),
-        ];
-        let md = markdown_table("maze (seed 0)", &["IPSO", "Oracle"], &cells);
-        assert_eq!(
-            md,
-            "| maze (seed 0) | IPSO | Oracle |\n|---|---|---|\n| ours | 9/33 | 0/33 |\n| paper | 25/33 | - |\n"
-        );
-        let marked = [
-            cells[0].clone(),
-            serde_json::json!({"successes": 20, "trials": 33, "extension": ["w_goal", "swept_agent"]}),
-        ];
-        let md = markdown_table("t", &["IPSO", "IPSO+"], &marked);
-        assert!(md.starts_with("| t | IPSO | IPSO+ † |"), "{md}");
-        assert!(md.ends_with("— IPSO+: w_goal, swept_agent.\n"), "{md}");
-    }
 
     #[test]
     fn policy_fingerprints_follow_the_meta_and_every_shard() {

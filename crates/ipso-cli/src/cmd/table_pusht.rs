@@ -1,18 +1,25 @@
 //! `ipso table pusht`: the PushT row of Table 1 — Policy, Planner, IPSO (keypoint model), PHR,
-//! Guided, Policy without obstacle — plus the model-error rows (IPSO and PHR with the weak
-//! keypoint model), the simulator-oracle row, and the extension columns IPSO+ (the presets
-//! `pusht_ipso_plus` and `pusht_ipso_plus16`: policy-sample variants, the goal term, the finish
-//! pick; all three models, and the model trained also on IPSO's own trials with the shipped one
-//! as a second checker), on the same seeded trials, as markdown and JSON with the reference
-//! paper's numbers beside ours. Each column resumes independently.
+//! Guided, Policy without obstacle — plus IPSO with the paper-literal objective (preset
+//! `ipso_literal`), the model-error columns (IPSO and PHR with the weak keypoint model), the
+//! simulator-oracle column, the control column "Policy + finish pick" (preset
+//! `pusht_policy_finish`: the finish pick among the policy's draws, no CEM) and the extension
+//! columns IPSO+ (the presets `pusht_ipso_plus` and `pusht_ipso_plus16`: policy-sample
+//! variants, the goal term, the finish pick; all three models, and the model trained also on
+//! IPSO's own trials with the shipped one as a second checker), on the same seeded trials,
+//! pooled over `--seeds` with 95 % intervals and IPSO's paired comparison against PHR and
+//! Policy, as markdown and JSON with the reference paper's numbers beside ours. Each column of
+//! each seed resumes independently.
 
 use super::eval_pusht::{EvalPushTArgs, check, evaluate};
 use super::methods::{MethodArgs, Task};
-use super::run_dir::{markdown_table, write_table};
+use super::pooled::{
+    Outcomes, Seeds, ipso_caption, markdown_rows, parse_seeds, seeds_label, table_seeds,
+};
 use super::shard::{Shard, merge_column};
 use anyhow::{Context, Result};
 use clap::Args;
 use ipso_eval::maze::{TimingSummary, TrialTiming};
+use ipso_eval::pusht::PushTTrialRecord;
 use ipso_eval::results::read_jsonl;
 use serde_json::json;
 use std::path::PathBuf;
@@ -27,15 +34,19 @@ pub struct TablePushTArgs {
     #[arg(long, default_value_t = 60, value_parser = super::at_least_one)]
     pub trials: usize,
     /// Run seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, conflicts_with = "seeds")]
     pub seed: u64,
+    /// Several run seeds, pooled into one row, e.g. `0,1,2`.
+    #[arg(long, value_name = "LIST", value_parser = parse_seeds)]
+    pub seeds: Option<Seeds>,
     /// Trials run at the same time.
     #[arg(long, default_value_t = 2, value_parser = super::jobs_count)]
     pub jobs: usize,
-    /// Output directory (per-column results, table.md, table.json, timing.json).
+    /// Output directory (per-seed, per-column results under sSEED/, table.md, table.json,
+    /// timing.json).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Write GIFs of the first trials of every column under DIR/COLUMN/.
+    /// Write GIFs of the first trials of every column under DIR/sSEED/COLUMN/.
     #[arg(long)]
     pub render: Option<PathBuf>,
     /// Run only the trials with index ≡ K (mod N) of every column, e.g. `0/4`, into `--out`
@@ -69,11 +80,16 @@ struct Column {
     extras: Extras,
 }
 
-/// The extension preset a column lays over the table's settings.
+/// The preset a column lays over the table's settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Extras {
     /// None: the paper's method.
     None,
+    /// `ipso_literal`: the paper's method with its objective taken literally (C_π + G).
+    Literal,
+    /// `pusht_policy_finish`: the finish pick among the policy's draws, CEM never runs (the
+    /// control column, an extension).
+    Finish,
     /// `pusht_ipso_plus`: the policy-sample variants, the goal term, the finish pick of the
     /// policy's draws and the swept agent check.
     Plus,
@@ -86,6 +102,8 @@ impl Extras {
     fn preset(self) -> Option<&'static str> {
         match self {
             Extras::None => None,
+            Extras::Literal => Some("ipso_literal"),
+            Extras::Finish => Some("pusht_policy_finish"),
             Extras::Plus => Some("pusht_ipso_plus"),
             Extras::Plus16 => Some("pusht_ipso_plus16"),
         }
@@ -112,7 +130,7 @@ const fn with_obstacle(
 }
 
 /// The table's columns, left to right.
-const COLUMNS: [Column; 14] = [
+const COLUMNS: [Column; 16] = [
     with_obstacle("Policy", "policy", "full", Some(13), Extras::None),
     with_obstacle("Planner", "planner", "full", Some(0), Extras::None),
     with_obstacle(
@@ -121,6 +139,13 @@ const COLUMNS: [Column; 14] = [
         "full",
         Some(37),
         Extras::None,
+    ),
+    with_obstacle(
+        "IPSO, paper-literal (keypoint model)",
+        "ipso",
+        "full",
+        None,
+        Extras::Literal,
     ),
     with_obstacle("PHR", "phr", "full", Some(18), Extras::None),
     with_obstacle("Guided", "guided", "full", Some(8), Extras::None),
@@ -142,6 +167,7 @@ const COLUMNS: [Column; 14] = [
         None,
         Extras::None,
     ),
+    with_obstacle("Policy + finish pick", "ipso", "full", None, Extras::Finish),
     with_obstacle("IPSO+ (keypoint model)", "ipso", "full", None, Extras::Plus),
     with_obstacle("IPSO+ (weak model)", "ipso", "weak", None, Extras::Plus),
     with_obstacle(
@@ -177,10 +203,12 @@ const COLUMNS: [Column; 14] = [
 const OWN_DATA_MODEL: &str = "models/pusht_dynamics/own_data";
 
 impl Column {
-    /// The output directory name of the column.
-    fn dir(&self) -> String {
+    /// The output directory of the column's seed `seed`.
+    fn dir(&self, seed: u64) -> String {
         let extra = match self.extras {
             Extras::None => "",
+            Extras::Literal => "-literal",
+            Extras::Finish => "-finish",
             Extras::Plus => "-plus",
             Extras::Plus16 => "-plus16",
         };
@@ -191,7 +219,7 @@ impl Column {
             .map(short)
             .collect();
         format!(
-            "{}{extra}-{}-{}",
+            "s{seed}/{}{extra}-{}-{}",
             self.method,
             models.join("+"),
             self.obstacles
@@ -199,25 +227,28 @@ impl Column {
     }
 }
 
+/// The columns IPSO (keypoint model) is compared with on the same trials (McNemar).
+const PAIRED_WITH: [&str; 2] = ["PHR", "Policy"];
+
 /// Build the table.
 pub fn run(a: TablePushTArgs) -> Result<()> {
+    let seeds = table_seeds(a.seed, &a.seeds);
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/table/pusht-s{}", a.seed)));
+        .unwrap_or_else(|| PathBuf::from(format!("runs/table/pusht-{}", seeds_label(&seeds))));
     let _lock = super::run_lock::lock_run_dir("--out", &out)?;
-    let mut cells = Vec::new();
     let mut total = 0.0;
     let mut timing = serde_json::Map::new();
-    let column_args = |c: &Column| {
-        let name = c.dir();
+    let column_args = |c: &Column, seed: u64| {
+        let name = c.dir(seed);
         EvalPushTArgs {
             policy: a.policy.clone(),
             method: c.method.to_string(),
             model: c.model.to_string(),
             check_models: c.check_models.iter().map(|m| m.to_string()).collect(),
             trials: a.trials,
-            seed: a.seed,
+            seed,
             env_seeds: "random".to_string(),
             obstacles: c.obstacles.to_string(),
             jobs: a.jobs,
@@ -238,45 +269,146 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
     };
     // Every column's settings and models are checked before the first column runs.
     for c in &COLUMNS {
-        check(&column_args(c)).with_context(|| format!("column {}", c.name))?;
+        check(&column_args(c, seeds[0])).with_context(|| format!("column {}", c.name))?;
     }
-    for c in &COLUMNS {
-        if !a.merge.is_empty() {
-            merge_column(&a.merge, &c.dir(), &out)?;
+    if !a.merge.is_empty() {
+        for &seed in &seeds {
+            for c in &COLUMNS {
+                merge_column(&a.merge, &c.dir(seed), &out)?;
+            }
         }
     }
+    let mut pooled = Vec::new();
+    let mut extensions = Vec::new();
+    let mut cells = Vec::new();
     for c in &COLUMNS {
-        let (column, method, model, obstacles) = (c.name, c.method, c.model, c.obstacles);
-        eprintln!("== {column}");
-        let args = column_args(c);
-        let summary = evaluate(&args)?;
-        let dir = args.out.as_deref().expect("every column has its own --out");
-        let t = TimingSummary::of(&read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
-        let extension = args.settings.resolve(Task::PushT)?.extensions();
+        let mut outcomes = Outcomes::default();
+        let mut lines = Vec::new();
+        let (mut coverage, mut reward) = (0.0, 0.0);
+        for &seed in &seeds {
+            eprintln!("== {} (seed {seed})", c.name);
+            let args = column_args(c, seed);
+            let summary = evaluate(&args)?;
+            let dir = args.out.as_deref().expect("every column has its own --out");
+            lines.extend(read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
+            let records: Vec<PushTTrialRecord> = read_jsonl(&dir.join("results.jsonl"))?;
+            outcomes.add(
+                seed,
+                records
+                    .iter()
+                    .filter(|r| r.trial < a.trials)
+                    .map(|r| (r.trial, r.success, None)),
+            );
+            let n = summary["trials"].as_f64().unwrap_or(0.0);
+            coverage += summary["mean_max_coverage"].as_f64().unwrap_or(0.0) * n;
+            reward += summary["mean_max_reward"].as_f64().unwrap_or(0.0) * n;
+        }
+        let t = TimingSummary::of(&lines);
         total += t.total_s;
-        timing.insert(column.to_string(), serde_json::to_value(&t)?);
-        cells.push(json!({
-            "column": column,
-            "method": method,
-            "extension": extension,
-            "model": model,
-            "check_models": c.check_models,
-            "obstacles": obstacles,
-            "successes": summary["successes"],
-            "trials": summary["trials"],
-            "failures": summary["failures"],
-            "mean_max_coverage": summary["mean_max_coverage"],
-            "mean_max_reward": summary["mean_max_reward"],
-            "paper": c.paper.map_or("-".to_string(), |p| format!("{p}/60")),
-        }));
+        timing.insert(c.name.to_string(), serde_json::to_value(&t)?);
+        let extension = MethodArgs {
+            preset: c.extras.preset(),
+            ..a.settings.clone()
+        }
+        .resolve(Task::PushT)?
+        .extensions();
+        let n = outcomes.count().trials.max(1) as f64;
+        let mut cell = outcomes.cell();
+        for (k, v) in [
+            ("column", json!(c.name)),
+            ("method", json!(c.method)),
+            ("preset", json!(c.extras.preset())),
+            ("extension", json!(extension)),
+            ("model", json!(c.model)),
+            ("check_models", json!(c.check_models)),
+            ("obstacles", json!(c.obstacles)),
+            ("mean_max_coverage", json!(coverage / n)),
+            ("mean_max_reward", json!(reward / n)),
+            (
+                "paper",
+                json!(c.paper.map_or("-".to_string(), |p| format!("{p}/60"))),
+            ),
+        ] {
+            cell[k] = v;
+        }
+        cells.push(cell);
+        if !extension.is_empty() {
+            extensions.push((c.name, extension));
+        }
+        pooled.push(outcomes);
+    }
+    let position = |name: &str| {
+        COLUMNS
+            .iter()
+            .position(|c| c.name == name)
+            .expect("a column")
+    };
+    let ipso = &pooled[position("IPSO (keypoint model)")];
+    let mut notes = vec![ipso_caption(
+        &a.settings.resolve(Task::PushT)?,
+        Some(
+            &MethodArgs {
+                preset: Some("ipso_literal"),
+                ..a.settings.clone()
+            }
+            .resolve(Task::PushT)?,
+        ),
+    )];
+    let o = ipso_envs::pusht::ObstacleSampler::default();
+    notes.push(format!(
+        "Obstacle: a disc of radius {} px, its centre within {} px of both the block's start and \
+         the goal's centres of gravity, clear of the agent, block and goal T by {} px \
+         (docs/protocol.md).",
+        o.radius, o.max_distance, o.clearance
+    ));
+    let mut paired = Vec::new();
+    for other in PAIRED_WITH {
+        let mut v = ipso.paired(&pooled[position(other)]);
+        v["a"] = json!("IPSO (keypoint model)");
+        v["b"] = json!(other);
+        notes.push(format!(
+            "IPSO vs {other} on the same {} trials: {} won by IPSO only, {} by {other} only; \
+             exact McNemar p = {:.3}.",
+            v["trials"],
+            v["only_a"],
+            v["only_b"],
+            v["p_value"].as_f64().unwrap_or(1.0)
+        ));
+        paired.push(v);
     }
     let header: Vec<&str> = COLUMNS.iter().map(|c| c.name).collect();
-    let title = match a.shard {
-        None => format!("PushT (seed {})", a.seed),
-        Some(s) => format!("PushT (seed {}, shard {})", a.seed, s.label()),
-    };
-    let md = markdown_table(&title, &header, &cells);
-    write_table(&out, "pusht", a.seed, &md, &cells)?;
+    let shard = a
+        .shard
+        .map_or(String::new(), |s| format!(", shard {}", s.label()));
+    let seed_list: Vec<String> = seeds.iter().map(u64::to_string).collect();
+    let title = format!(
+        "PushT, {} trials × seeds {}{shard}",
+        a.trials,
+        seed_list.join(",")
+    );
+    let rows = vec![
+        (
+            "ours".to_string(),
+            pooled.iter().map(|o| o.count().label()).collect(),
+        ),
+        (
+            "paper (one run of 60)".to_string(),
+            COLUMNS
+                .iter()
+                .map(|c| c.paper.map_or("-".to_string(), |p| format!("{p}/60")))
+                .collect(),
+        ),
+    ];
+    let md = markdown_rows(&title, &header, &extensions, &rows, &notes);
+    let table = json!({
+        "task": "pusht",
+        "seeds": seeds,
+        "trials_per_seed": a.trials,
+        "rows": cells,
+        "paired": paired,
+        "caption": notes,
+    });
+    super::run_dir::write_table(&out, &md, &table)?;
     timing.insert("total_s".to_string(), json!(total));
     ipso_envs::atomic::write(
         out.join("timing.json"),
@@ -295,14 +427,16 @@ mod tests {
 
     #[test]
     fn every_column_has_its_own_directory_and_the_plus_columns_their_preset() {
-        let mut dirs: Vec<String> = COLUMNS.iter().map(Column::dir).collect();
+        let mut dirs: Vec<String> = COLUMNS.iter().map(|c| c.dir(0)).collect();
         dirs.sort();
         dirs.dedup();
         assert_eq!(dirs.len(), COLUMNS.len());
-        assert_eq!(COLUMNS[2].dir(), "ipso-full-sampled");
-        assert_eq!(COLUMNS[10].dir(), "ipso-plus-weak-sampled");
-        assert_eq!(COLUMNS[12].dir(), "ipso-plus-own_data+full-sampled");
-        assert_eq!(COLUMNS[13].dir(), "ipso-plus16-own_data+full-sampled");
+        assert_eq!(COLUMNS[2].dir(0), "s0/ipso-full-sampled");
+        assert_eq!(COLUMNS[3].dir(1), "s1/ipso-literal-full-sampled");
+        assert_eq!(COLUMNS[10].dir(0), "s0/ipso-finish-full-sampled");
+        assert_eq!(COLUMNS[12].dir(0), "s0/ipso-plus-weak-sampled");
+        assert_eq!(COLUMNS[14].dir(0), "s0/ipso-plus-own_data+full-sampled");
+        assert_eq!(COLUMNS[15].dir(0), "s0/ipso-plus16-own_data+full-sampled");
         for c in &COLUMNS {
             let s = MethodArgs {
                 preset: c.extras.preset(),
@@ -310,14 +444,14 @@ mod tests {
             }
             .resolve(Task::PushT)
             .unwrap();
-            // A column is an extension exactly when it names a preset, and then says so.
+            // A column is an extension exactly when its preset goes beyond the paper's method
+            // (all but the paper-literal objective), and then says so.
+            let reference = matches!(c.extras, Extras::None | Extras::Literal);
+            assert_eq!(s.extensions().is_empty(), reference, "{}", c.name);
             assert_eq!(
-                s.extensions().is_empty(),
-                c.extras == Extras::None,
-                "{}",
-                c.name
+                c.name.starts_with("IPSO+") || c.name.contains("finish pick"),
+                !reference
             );
-            assert_eq!(c.name.starts_with("IPSO+"), c.extras != Extras::None);
         }
     }
 }

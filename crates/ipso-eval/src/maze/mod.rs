@@ -8,7 +8,10 @@ mod timing;
 mod trials;
 
 pub use figure::{Panel, figure1, panel_color};
-pub use placement::{Placement, obstacle_on_policy_path, obstacle_trials};
+pub use placement::{
+    HORIZON_SPEED, PlacedTrial, Placement, horizon_moves, obstacle_on_policy_path, obstacle_trials,
+    placed_trials,
+};
 pub use runner::{
     MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace, run_maze_trial,
 };

@@ -44,6 +44,9 @@ pub struct TrialRecord {
     pub replans: usize,
     /// Controller calls in which the planner chose the actions.
     pub planner_calls: usize,
+    /// Whether the obstacle lies on the policy's unobstructed predicted path (set by the
+    /// protocol that placed it; None without an obstacle).
+    pub blocks_policy: Option<bool>,
 }
 
 /// What a trial leaves besides its record: its wall time (kept out of the record so that the
@@ -159,6 +162,7 @@ pub fn run_maze_trial(
         steps: env.steps(),
         replans,
         planner_calls,
+        blocks_policy: None,
     };
     trace.wall_s = started.elapsed().as_secs_f64();
     Ok((record, trace))

@@ -120,7 +120,7 @@ fn files_sets_and_flags_resolve_in_order_and_bad_values_are_named() {
     .resolve(Task::Maze)
     .unwrap_err();
     assert!(
-        format!("{err:#}").contains("not a preset (maze_ipso_plus, "),
+        format!("{err:#}").contains("not a preset (ipso_literal, maze_ipso_plus, "),
         "{err:#}"
     );
 }
@@ -154,7 +154,24 @@ fn every_preset_resolves_for_its_task_and_is_its_shipped_file() {
         .resolve(task)
         .unwrap();
         assert_eq!(by_name, by_file);
-        assert!(!by_name.extensions().is_empty(), "{name} is an extension");
+        // Every preset but the paper-literal objective is an extension.
+        assert_eq!(
+            by_name.extensions().is_empty(),
+            name == "ipso_literal",
+            "{name}: {:?}",
+            by_name.extensions()
+        );
+    }
+    // The paper-literal objective: C_π + G, no margin term, for both tasks.
+    for task in [Task::Maze, Task::PushT] {
+        let literal = MethodArgs {
+            methods: Some("ipso_literal".into()),
+            ..Default::default()
+        }
+        .resolve(task)
+        .unwrap();
+        let i = &literal.ipso;
+        assert_eq!((i.w_align, i.w_env, i.w_margin), (1.0, 1.0, 0.0));
     }
     // The PushT preset's settings, as the table's columns used them.
     let plus = MethodArgs {
