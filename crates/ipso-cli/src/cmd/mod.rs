@@ -23,6 +23,8 @@ pub mod run_lock;
 pub mod shard;
 pub mod table;
 pub mod table_pusht;
+pub mod table_pusht_columns;
+pub mod table_reports;
 pub mod train;
 
 /// The largest count (trials, jobs, episodes, repeats) a flag accepts: checked before anything

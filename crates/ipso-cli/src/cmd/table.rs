@@ -14,16 +14,14 @@ use super::pooled::{
 };
 use super::run_dir::spec_label;
 use super::shard::{Shard, merge_column};
+use super::table_reports::{report_timing, write_figure1};
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use ipso_envs::maze::{MazeLayout, save_image_png};
-use ipso_eval::maze::{
-    Panel, TimingSummary, TrialPath, TrialRecord, TrialTiming, figure1, horizon_moves,
-};
+use ipso_envs::maze::MazeLayout;
+use ipso_eval::maze::{TrialRecord, horizon_moves};
 use ipso_eval::results::read_jsonl;
 use ipso_eval::stats::Count;
 use serde_json::json;
-use std::path::Path;
 use std::path::PathBuf;
 
 /// Arguments of `ipso table maze`.
@@ -231,7 +229,14 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
     );
     let (md, table) = md_and_json?;
     super::run_dir::write_table(&out, &md, &table)?;
-    report_timing(&out, &seeds, &runs)?;
+    let timed: Vec<(String, Vec<PathBuf>)> = runs
+        .iter()
+        .map(|(c, p)| {
+            let dirs = seeds.iter().map(|&s| out.join(c.dir(s, p))).collect();
+            (format!("{} ({p})", c.name), dirs)
+        })
+        .collect();
+    report_timing(&out, &timed)?;
     if let Some(dir) = &a.render {
         let layout = MazeLayout::named_or_file(&a.layout)?;
         for &seed in &seeds {
@@ -380,76 +385,4 @@ fn column_json(c: &Column, o: &Outcomes, extensions: &[(&str, Vec<&str>)]) -> se
     );
     v["paper"] = json!(c.paper.map_or("-".to_string(), |p| format!("{p}/33")));
     v
-}
-
-/// Print the wall times of every column (summed over seeds) and write them to `timing.json`
-/// (apart from the table, which is identical for the same seeds).
-fn report_timing(out: &Path, seeds: &[u64], runs: &[(&Column, String)]) -> Result<()> {
-    let mut all = serde_json::Map::new();
-    let mut total = 0.0;
-    let label = |c: &Column, p: &str| format!("{} ({p})", c.name);
-    let width = runs
-        .iter()
-        .map(|(c, p)| label(c, p).chars().count())
-        .max()
-        .unwrap_or(0);
-    for (column, p) in runs {
-        let mut lines: Vec<TrialTiming> = Vec::new();
-        for &seed in seeds {
-            lines.extend(read_jsonl::<TrialTiming>(
-                &out.join(column.dir(seed, p)).join("timing.jsonl"),
-            )?);
-        }
-        let t = TimingSummary::of(&lines);
-        total += t.total_s;
-        eprintln!(
-            "{:>width$}: {:7.1} s of trials, median trial {:.2} s, median planner call {}",
-            label(column, p),
-            t.total_s,
-            t.median_trial_s.unwrap_or(0.0),
-            t.median_planned_call_s.map_or("-".to_string(), |s| format!(
-                "{s:.3} s ({} calls)",
-                t.planned_calls
-            ))
-        );
-        all.insert(label(column, p), serde_json::to_value(&t)?);
-    }
-    eprintln!("{:>width$}: {total:7.1} s", "whole table");
-    all.insert("total_s".to_string(), json!(total));
-    ipso_envs::atomic::write(out.join("timing.json"), serde_json::to_string_pretty(&all)?)?;
-    Ok(())
-}
-
-/// Draw policy | planner | IPSO for every trial all three finished; returns how many.
-fn write_figure1(layout: &MazeLayout, out: &Path, placement: &str, dir: &Path) -> Result<usize> {
-    let load = |method: &str| -> Result<(Vec<TrialRecord>, Vec<TrialPath>)> {
-        let d = out.join(format!("{method}-{placement}"));
-        Ok((
-            read_jsonl(&d.join("results.jsonl"))?,
-            read_jsonl(&d.join("paths.jsonl"))?,
-        ))
-    };
-    let runs = [load("policy")?, load("planner")?, load("ipso")?];
-    let mut written = 0;
-    for first in &runs[0].0 {
-        let mut panels = Vec::new();
-        for (records, paths) in &runs {
-            let rec = records.iter().find(|r| r.trial == first.trial);
-            let path = paths.iter().find(|p| p.trial == first.trial);
-            if let (Some(rec), Some(path)) = (rec, path) {
-                panels.push(Panel {
-                    path: &path.path,
-                    success: rec.success,
-                });
-            }
-        }
-        if panels.len() < runs.len() {
-            continue;
-        }
-        let img = figure1(layout, &first.obstacles, first.start, first.goal, &panels)?;
-        let file = dir.join(format!("trial_{:03}.png", first.trial));
-        save_image_png(&img, &file).with_context(|| format!("cannot write {}", file.display()))?;
-        written += 1;
-    }
-    Ok(written)
 }

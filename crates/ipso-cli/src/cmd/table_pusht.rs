@@ -16,9 +16,10 @@ use super::pooled::{
     Outcomes, Seeds, ipso_caption, markdown_rows, parse_seeds, seeds_label, table_seeds,
 };
 use super::shard::{Shard, merge_column};
+use super::table_pusht_columns::{COLUMNS, Column};
+use super::table_reports::report_timing;
 use anyhow::{Context, Result};
 use clap::Args;
-use ipso_eval::maze::{TimingSummary, TrialTiming};
 use ipso_eval::pusht::PushTTrialRecord;
 use ipso_eval::results::read_jsonl;
 use serde_json::json;
@@ -62,171 +63,6 @@ pub struct TablePushTArgs {
     pub settings: MethodArgs,
 }
 
-/// A column of the table.
-struct Column {
-    /// Header.
-    name: &'static str,
-    /// `--method`.
-    method: &'static str,
-    /// Planning model (`--model`).
-    model: &'static str,
-    /// Extra models checking the constraint (`--check-models`).
-    check_models: &'static [&'static str],
-    /// `--obstacles`.
-    obstacles: &'static str,
-    /// The reference paper's successes out of 60.
-    paper: Option<usize>,
-    /// The preset the column lays over the table's settings (an extension), if any.
-    extras: Extras,
-}
-
-/// The preset a column lays over the table's settings.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Extras {
-    /// None: the paper's method.
-    None,
-    /// `ipso_literal`: the paper's method with its objective taken literally (C_π + G).
-    Literal,
-    /// `pusht_policy_finish`: the finish pick among the policy's draws, CEM never runs (the
-    /// control column, an extension).
-    Finish,
-    /// `pusht_ipso_plus`: the policy-sample variants, the goal term, the finish pick of the
-    /// policy's draws and the swept agent check.
-    Plus,
-    /// `pusht_ipso_plus16`: [`Extras::Plus`] with 16 policy draws per replan instead of 8.
-    Plus16,
-}
-
-impl Extras {
-    /// The preset's name.
-    fn preset(self) -> Option<&'static str> {
-        match self {
-            Extras::None => None,
-            Extras::Literal => Some("ipso_literal"),
-            Extras::Finish => Some("pusht_policy_finish"),
-            Extras::Plus => Some("pusht_ipso_plus"),
-            Extras::Plus16 => Some("pusht_ipso_plus16"),
-        }
-    }
-}
-
-/// A column with an obstacle sampled by the protocol, with the given planning model.
-const fn with_obstacle(
-    name: &'static str,
-    method: &'static str,
-    model: &'static str,
-    paper: Option<usize>,
-    extras: Extras,
-) -> Column {
-    Column {
-        name,
-        method,
-        model,
-        check_models: &[],
-        obstacles: "sampled",
-        paper,
-        extras,
-    }
-}
-
-/// The table's columns, left to right.
-const COLUMNS: [Column; 16] = [
-    with_obstacle("Policy", "policy", "full", Some(13), Extras::None),
-    with_obstacle("Planner", "planner", "full", Some(0), Extras::None),
-    with_obstacle(
-        "IPSO (keypoint model)",
-        "ipso",
-        "full",
-        Some(37),
-        Extras::None,
-    ),
-    with_obstacle(
-        "IPSO, paper-literal (keypoint model)",
-        "ipso",
-        "full",
-        None,
-        Extras::Literal,
-    ),
-    with_obstacle("PHR", "phr", "full", Some(18), Extras::None),
-    with_obstacle("Guided", "guided", "full", Some(8), Extras::None),
-    Column {
-        name: "Policy, no obstacle",
-        method: "policy",
-        model: "full",
-        check_models: &[],
-        obstacles: "none",
-        paper: Some(44),
-        extras: Extras::None,
-    },
-    with_obstacle("IPSO (weak model)", "ipso", "weak", Some(21), Extras::None),
-    with_obstacle("PHR (weak model)", "phr", "weak", Some(10), Extras::None),
-    with_obstacle(
-        "IPSO (simulator oracle)",
-        "ipso",
-        "oracle",
-        None,
-        Extras::None,
-    ),
-    with_obstacle("Policy + finish pick", "ipso", "full", None, Extras::Finish),
-    with_obstacle("IPSO+ (keypoint model)", "ipso", "full", None, Extras::Plus),
-    with_obstacle("IPSO+ (weak model)", "ipso", "weak", None, Extras::Plus),
-    with_obstacle(
-        "IPSO+ (simulator oracle)",
-        "ipso",
-        "oracle",
-        None,
-        Extras::Plus,
-    ),
-    Column {
-        check_models: &["full"],
-        ..with_obstacle(
-            "IPSO+ (own-data model, full as checker)",
-            "ipso",
-            OWN_DATA_MODEL,
-            None,
-            Extras::Plus,
-        )
-    },
-    Column {
-        check_models: &["full"],
-        ..with_obstacle(
-            "IPSO+, 16 draws (own-data model, full as checker)",
-            "ipso",
-            OWN_DATA_MODEL,
-            None,
-            Extras::Plus16,
-        )
-    },
-];
-
-/// The keypoint model trained also on IPSO's own trials (`configs/pusht_dynamics_own_data.toml`).
-const OWN_DATA_MODEL: &str = "models/pusht_dynamics/own_data";
-
-impl Column {
-    /// The output directory of the column's seed `seed`.
-    fn dir(&self, seed: u64) -> String {
-        let extra = match self.extras {
-            Extras::None => "",
-            Extras::Literal => "-literal",
-            Extras::Finish => "-finish",
-            Extras::Plus => "-plus",
-            Extras::Plus16 => "-plus16",
-        };
-        // A model directory is named by its last part, checkers after a `+`.
-        let short = |m: &str| m.rsplit('/').next().unwrap_or(m).to_string();
-        let models: Vec<String> = std::iter::once(self.model)
-            .chain(self.check_models.iter().copied())
-            .map(short)
-            .collect();
-        format!(
-            "s{seed}/{}{extra}-{}-{}",
-            self.method,
-            models.join("+"),
-            self.obstacles
-        )
-    }
-}
-
 /// The columns IPSO (keypoint model) is compared with on the same trials (McNemar).
 const PAIRED_WITH: [&str; 2] = ["PHR", "Policy"];
 
@@ -238,8 +74,6 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("runs/table/pusht-{}", seeds_label(&seeds))));
     let _lock = super::run_lock::lock_run_dir("--out", &out)?;
-    let mut total = 0.0;
-    let mut timing = serde_json::Map::new();
     let column_args = |c: &Column, seed: u64| {
         let name = c.dir(seed);
         EvalPushTArgs {
@@ -283,14 +117,12 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
     let mut cells = Vec::new();
     for c in &COLUMNS {
         let mut outcomes = Outcomes::default();
-        let mut lines = Vec::new();
         let (mut coverage, mut reward) = (0.0, 0.0);
         for &seed in &seeds {
             eprintln!("== {} (seed {seed})", c.name);
             let args = column_args(c, seed);
             let summary = evaluate(&args)?;
             let dir = args.out.as_deref().expect("every column has its own --out");
-            lines.extend(read_jsonl::<TrialTiming>(&dir.join("timing.jsonl"))?);
             let records: Vec<PushTTrialRecord> = read_jsonl(&dir.join("results.jsonl"))?;
             outcomes.add(
                 seed,
@@ -303,9 +135,6 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             coverage += summary["mean_max_coverage"].as_f64().unwrap_or(0.0) * n;
             reward += summary["mean_max_reward"].as_f64().unwrap_or(0.0) * n;
         }
-        let t = TimingSummary::of(&lines);
-        total += t.total_s;
-        timing.insert(c.name.to_string(), serde_json::to_value(&t)?);
         let extension = MethodArgs {
             preset: c.extras.preset(),
             ..a.settings.clone()
@@ -409,49 +238,12 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
         "caption": notes,
     });
     super::run_dir::write_table(&out, &md, &table)?;
-    timing.insert("total_s".to_string(), json!(total));
-    ipso_envs::atomic::write(
-        out.join("timing.json"),
-        serde_json::to_string_pretty(&timing)?,
-    )?;
-    eprintln!(
-        "whole table: {total:.1} s of trials; timings in {}",
-        out.join("timing.json").display()
-    );
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn every_column_has_its_own_directory_and_the_plus_columns_their_preset() {
-        let mut dirs: Vec<String> = COLUMNS.iter().map(|c| c.dir(0)).collect();
-        dirs.sort();
-        dirs.dedup();
-        assert_eq!(dirs.len(), COLUMNS.len());
-        assert_eq!(COLUMNS[2].dir(0), "s0/ipso-full-sampled");
-        assert_eq!(COLUMNS[3].dir(1), "s1/ipso-literal-full-sampled");
-        assert_eq!(COLUMNS[10].dir(0), "s0/ipso-finish-full-sampled");
-        assert_eq!(COLUMNS[12].dir(0), "s0/ipso-plus-weak-sampled");
-        assert_eq!(COLUMNS[14].dir(0), "s0/ipso-plus-own_data+full-sampled");
-        assert_eq!(COLUMNS[15].dir(0), "s0/ipso-plus16-own_data+full-sampled");
-        for c in &COLUMNS {
-            let s = MethodArgs {
-                preset: c.extras.preset(),
-                ..Default::default()
-            }
-            .resolve(Task::PushT)
-            .unwrap();
-            // A column is an extension exactly when its preset goes beyond the paper's method
-            // (all but the paper-literal objective), and then says so.
-            let reference = matches!(c.extras, Extras::None | Extras::Literal);
-            assert_eq!(s.extensions().is_empty(), reference, "{}", c.name);
-            assert_eq!(
-                c.name.starts_with("IPSO+") || c.name.contains("finish pick"),
-                !reference
-            );
-        }
-    }
+    let timed: Vec<(String, Vec<PathBuf>)> = COLUMNS
+        .iter()
+        .map(|c| {
+            let dirs = seeds.iter().map(|&s| out.join(c.dir(s))).collect();
+            (c.name.to_string(), dirs)
+        })
+        .collect();
+    report_timing(&out, &timed)
 }
