@@ -37,7 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let layout = MazeLayout::large();
     let free = layout.free_cells();
     let (h, from, ta) = (p.horizon(), p.meta.obs_steps - 1, p.meta.action_steps);
-    let levels = [0.01, 0.05, 0.1, 0.2, 0.3, 0.5];
+    let levels = [0.001, 0.01, 0.05, 0.1, 0.2, 0.5];
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     // Per level: pairs won, pairs compared, argmin wall-free count.
     let mut auc = vec![(0.0f64, 0.0f64, 0usize); levels.len()];
