@@ -176,6 +176,16 @@ fn eval_pusht_rejects_bad_options_and_a_maze_policy() {
     let (code, err) = ipso(&[&base[..], &["--obstacles", "many"]].concat());
     assert_eq!(code, 1);
     assert!(err.contains("--obstacles"), "{err}");
+    for (r, needle) in [
+        ("0", "--obstacle-radius 0: must be in (0, 100] px"),
+        ("-3", "--obstacle-radius -3: must be in (0, 100] px"),
+        ("500", "--obstacle-radius 500: must be in (0, 100] px"),
+        ("nan", "--obstacle-radius NaN: must be in (0, 100] px"),
+    ] {
+        let (code, err) = ipso(&[&base[..], &["--obstacle-radius", r]].concat());
+        assert_eq!(code, 1, "{r}: {err}");
+        assert!(err.contains(needle), "{r}: {err}");
+    }
 }
 
 #[test]

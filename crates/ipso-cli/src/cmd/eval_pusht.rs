@@ -58,6 +58,10 @@ pub struct EvalPushTArgs {
     /// Run-time obstacles: `none` or `sampled` (one disc by the IPSO protocol).
     #[arg(long, default_value = "none")]
     pub obstacles: String,
+    /// Radius of the sampled obstacle disc, px, instead of the protocol's 20 (a sensitivity
+    /// check; the rest of the placement is unchanged).
+    #[arg(long, value_name = "PX", allow_negative_numbers = true)]
+    pub obstacle_radius: Option<f64>,
     /// Trials run at the same time (threads of one pool, which the models' own parallel work
     /// shares); results stay in trial order.
     #[arg(long, default_value_t = 2, value_parser = super::jobs_count)]
@@ -102,6 +106,9 @@ pub struct EvalPushTArgs {
     pub settings: MethodArgs,
 }
 
+/// The largest `--obstacle-radius`, px (a disc that large no longer fits between block and goal).
+const MAX_OBSTACLE_RADIUS: f64 = 100.0;
+
 /// Run the evaluation and print its summary.
 pub fn run(a: EvalPushTArgs) -> Result<()> {
     let summary = evaluate(&a)?;
@@ -134,6 +141,14 @@ fn prepare(a: &EvalPushTArgs) -> Result<Prepared> {
         "none" => None,
         "sampled" => Some(ObstacleSampler::default()),
         other => bail!("--obstacles `{other}` is not known (use `none` or `sampled`)"),
+    };
+    let sampler = match (sampler, a.obstacle_radius) {
+        (_, Some(r)) if !(r.is_finite() && r > 0.0 && r <= MAX_OBSTACLE_RADIUS) => {
+            bail!("--obstacle-radius {r}: must be in (0, {MAX_OBSTACLE_RADIUS}] px")
+        }
+        (None, Some(_)) => bail!("--obstacle-radius needs --obstacles sampled"),
+        (Some(s), Some(radius)) => Some(ObstacleSampler { radius, ..s }),
+        (s, None) => s,
     };
     let sampler_choice = a
         .sampler
@@ -240,6 +255,9 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
     });
     if let Some(shard) = a.shard {
         identity["shard"] = json!(shard.label());
+    }
+    if let Some(r) = a.obstacle_radius {
+        identity["obstacle_radius"] = json!(r);
     }
     check_same_settings(&out, &identity)?;
     if let Some(dir) = &a.render {

@@ -85,6 +85,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             seed,
             env_seeds: "random".to_string(),
             obstacles: c.obstacles.to_string(),
+            obstacle_radius: None,
             jobs: a.jobs,
             render: a.render.as_ref().map(|d| d.join(&name)),
             render_count: 3,
