@@ -33,6 +33,11 @@ pub trait Controller {
     fn name(&self) -> &str;
     /// Choose the next action chunk.
     fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError>;
+    /// CEM's elite sequences (raw, H × A each, lowest cost first) of the last call when it
+    /// planned, for pictures; empty otherwise and for controllers that do not plan.
+    fn elites(&self) -> &[Vec<f32>] {
+        &[]
+    }
 }
 
 /// The slice of a full predicted sequence (H, A) that is executed now: Ta steps starting at

@@ -75,6 +75,8 @@ pub struct CemResult {
     pub best_iteration: usize,
     /// True when the best candidate is one of the given seeds.
     pub best_is_seed: bool,
+    /// The last iteration's elites, lowest cost first (what the last Gaussian was fitted to).
+    pub elites: Vec<Vec<f32>>,
 }
 
 /// Per-dimension mean and standard deviation (floored at `min_std`) of equal-width vectors.
@@ -110,6 +112,7 @@ pub fn cem_optimize(
     let mut best = (f64::INFINITY, vec![0.0f32; d]);
     let (mut best_iteration, mut best_is_seed) = (0, false);
     let mut history = Vec::with_capacity(cfg.iterations);
+    let mut last_elites = Vec::new();
     let clamp = |v: f64| v.clamp(cfg.lower, cfg.upper) as f32;
     for it in 0..cfg.iterations.max(1) {
         let mut pop: Vec<f32> = Vec::with_capacity(cfg.population * d);
@@ -142,6 +145,9 @@ pub fn cem_optimize(
             .map(|&e| &pop[e * d..(e + 1) * d])
             .collect();
         (mean, std) = fit_gaussian(&elites, cfg.min_std);
+        if it + 1 == cfg.iterations.max(1) {
+            last_elites = elites.iter().map(|e| e.to_vec()).collect();
+        }
     }
     CemResult {
         best: best.1,
@@ -149,6 +155,7 @@ pub fn cem_optimize(
         history,
         best_iteration,
         best_is_seed,
+        elites: last_elites,
     }
 }
 
@@ -190,6 +197,16 @@ mod tests {
             assert!((x - t).abs() < 0.02, "{x} vs {t}");
         }
         assert!(r.history.windows(2).all(|w| w[1] <= w[0]));
+        // The last iteration's elites: as many as asked, lowest cost first, near the target.
+        assert_eq!(r.elites.len(), 16);
+        let cost = |c: &[f32]| -> f64 {
+            c.iter()
+                .zip(target)
+                .map(|(x, t)| ((x - t) as f64).powi(2))
+                .sum()
+        };
+        assert!(r.elites.windows(2).all(|w| cost(&w[0]) <= cost(&w[1])));
+        assert!(r.elites.iter().all(|e| cost(e) < 0.01));
     }
 
     #[test]

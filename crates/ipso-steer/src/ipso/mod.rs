@@ -67,6 +67,8 @@ pub struct IpsoController<C: TaskCost> {
     sources: Vec<Box<dyn ProposalSource>>,
     /// Which policy draw is checked and executed.
     pick: Box<dyn SamplePick>,
+    /// CEM's last elites (raw) when the last call planned; empty otherwise.
+    last_elites: Vec<Vec<f32>>,
 }
 
 impl<C: TaskCost> IpsoController<C> {
@@ -129,6 +131,7 @@ impl<C: TaskCost> IpsoController<C> {
             objective,
             sources,
             pick,
+            last_elites: Vec::new(),
         })
     }
 
@@ -166,8 +169,13 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         }
     }
 
+    fn elites(&self) -> &[Vec<f32>] {
+        &self.last_elites
+    }
+
     fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
         let p = self.policy.clone();
+        self.last_elites.clear();
         if self.objective == Objective::PlannerOnly {
             let best = self.plan(ctx, &[])?;
             return Ok(Decision {

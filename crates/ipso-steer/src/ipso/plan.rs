@@ -102,6 +102,10 @@ impl<C: TaskCost> IpsoController<C> {
             s.chosen(&at, which);
         }
         p.unnormalize_actions(&mut best);
+        self.last_elites = result.elites;
+        for e in self.last_elites.iter_mut() {
+            p.unnormalize_actions(e);
+        }
         Ok(best)
     }
 }
