@@ -10,7 +10,8 @@ mod trials;
 pub use figure::{Panel, figure1, panel_color};
 pub use placement::{Placement, obstacle_on_policy_path, obstacle_trials};
 pub use runner::{
-    MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace, run_maze_trial,
+    MazeEvent, MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace,
+    run_maze_trial, run_maze_trial_observed,
 };
 pub use timing::{TimingSummary, median};
 pub use trials::{MazeTrial, draw_trial, make_trial, make_trials};

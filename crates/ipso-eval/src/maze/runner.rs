@@ -8,6 +8,7 @@ use ipso_envs::{Env, Violation};
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller};
 use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// How to run trials.
@@ -80,6 +81,32 @@ fn sample_positions(seq: &[f32], from_step: usize, pos: Point) -> Vec<Point> {
     out
 }
 
+/// What a trial does as it runs, reported to the observer of [`run_maze_trial_observed`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum MazeEvent {
+    /// A controller call ended: its index, wall time, whether it planned, and the position it
+    /// decided from.
+    Call {
+        /// Call index, from 0.
+        index: usize,
+        /// Seconds the call took.
+        wall_s: f64,
+        /// True when the planner (CEM) chose the actions.
+        planned: bool,
+        /// The agent's position when the call began (cells).
+        pos: Point,
+        /// When it planned: CEM's elite sequences as positions from `pos` (lowest cost first).
+        elites: Vec<Vec<Point>>,
+    },
+    /// An environment step ended at `pos` (cells); `index` counts steps from 1.
+    Step {
+        /// Steps taken so far.
+        index: usize,
+        /// The agent's position after the step (cells).
+        pos: Point,
+    },
+}
+
 /// Run one trial with `controller` in `env` (its obstacles are kept; start and goal are set
 /// from the trial).
 pub fn run_maze_trial(
@@ -88,6 +115,22 @@ pub fn run_maze_trial(
     controller: &mut dyn Controller,
     opts: &MazeRunOptions,
 ) -> Result<(TrialRecord, TrialTrace), PolicyError> {
+    let run = run_maze_trial_observed(env, trial, controller, opts, &mut |_| {
+        ControlFlow::Continue(())
+    })?;
+    run.ok_or_else(|| PolicyError::Config("trial stopped without an observer".to_string()))
+}
+
+/// [`run_maze_trial`] with an observer told of every controller call and step as it happens;
+/// the observer stops the trial by returning `Break` (then `Ok(None)`). An observer that
+/// never breaks leaves the trial exactly as `run_maze_trial` runs it.
+pub fn run_maze_trial_observed(
+    env: &mut MazeEnv,
+    trial: &MazeTrial,
+    controller: &mut dyn Controller,
+    opts: &MazeRunOptions,
+    observe: &mut dyn FnMut(MazeEvent) -> ControlFlow<()>,
+) -> Result<Option<(TrialRecord, TrialTrace)>, PolicyError> {
     let started = Instant::now();
     let obstacles = env.obstacles().cells().to_vec();
     let obs0 = env
@@ -111,10 +154,25 @@ pub fn run_maze_trial(
             plan_state: &pos,
             rng: &mut rng,
         })?;
+        let wall_s = call.elapsed().as_secs_f64();
         trace.replans.push(ReplanTime {
-            wall_s: call.elapsed().as_secs_f64(),
+            wall_s,
             planned: decision.planned,
         });
+        let event = MazeEvent::Call {
+            index: replans,
+            wall_s,
+            planned: decision.planned,
+            pos,
+            elites: controller
+                .elites()
+                .iter()
+                .map(|s| sample_positions(s, opts.obs_steps - 1, pos))
+                .collect(),
+        };
+        if observe(event).is_break() {
+            return Ok(None);
+        }
         if opts.keep_samples_every > 0 && replans.is_multiple_of(opts.keep_samples_every) {
             for s in &decision.samples {
                 trace
@@ -128,6 +186,13 @@ pub fn run_maze_trial(
             let step = env.step(&[a[0] as f64, a[1] as f64]);
             history.remove(0);
             history.push(step.obs.to_f32());
+            let event = MazeEvent::Step {
+                index: env.steps(),
+                pos: env.obs().pos,
+            };
+            if observe(event).is_break() {
+                return Ok(None);
+            }
             if step.violation.is_some() {
                 outcome = Some(step.violation);
                 break;
@@ -161,7 +226,7 @@ pub fn run_maze_trial(
         planner_calls,
     };
     trace.wall_s = started.elapsed().as_secs_f64();
-    Ok((record, trace))
+    Ok(Some((record, trace)))
 }
 
 /// One line of `timing.jsonl`: a trial's wall time and its controller calls.

@@ -8,7 +8,8 @@ mod trials;
 
 pub use gif::{write_gif, write_gif_side_by_side};
 pub use runner::{
-    PushTRunOptions, PushTTrace, PushTTrialRecord, SceneState, recorded_episode, run_pusht_trial,
+    PushTEvent, PushTRunOptions, PushTTrace, PushTTrialRecord, SceneState, recorded_episode,
+    run_pusht_trial, run_pusht_trial_observed,
 };
 pub use score::PushTScore;
 pub use trials::{EnvSeeds, PushTTrial, make_pusht_trials};

@@ -17,6 +17,7 @@ use ipso_envs::pusht::{Obstacle, Pose, PushT};
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller};
 use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// How to run trials.
@@ -87,6 +88,29 @@ fn f32s(v: &[f64]) -> Vec<f32> {
     v.iter().map(|&x| x as f32).collect()
 }
 
+/// What a PushT trial does as it runs, told to the observer of [`run_pusht_trial_observed`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PushTEvent {
+    /// A controller call ended.
+    Call {
+        /// Call index, from 0.
+        index: usize,
+        /// Seconds the call took.
+        wall_s: f64,
+        /// True when the planner (CEM) chose the actions.
+        planned: bool,
+    },
+    /// An environment step ended in `scene` with `coverage`; `index` counts steps from 1.
+    Step {
+        /// Steps taken so far.
+        index: usize,
+        /// The scene after the step (the executed action included).
+        scene: SceneState,
+        /// Coverage of the goal after the step.
+        coverage: f64,
+    },
+}
+
 /// Run one trial with `controller` (the trial's obstacle is placed in `env`).
 pub fn run_pusht_trial(
     env: &mut PushT,
@@ -94,6 +118,22 @@ pub fn run_pusht_trial(
     controller: &mut dyn Controller,
     opts: &PushTRunOptions,
 ) -> Result<(PushTTrialRecord, PushTTrace), PolicyError> {
+    let run = run_pusht_trial_observed(env, trial, controller, opts, &mut |_| {
+        ControlFlow::Continue(())
+    })?;
+    run.ok_or_else(|| PolicyError::Config("trial stopped without an observer".to_string()))
+}
+
+/// [`run_pusht_trial`] with an observer told of every controller call and step as it happens;
+/// the observer stops the trial by returning `Break` (then `Ok(None)`). An observer that never
+/// breaks leaves the trial exactly as `run_pusht_trial` runs it.
+pub fn run_pusht_trial_observed(
+    env: &mut PushT,
+    trial: &PushTTrial,
+    controller: &mut dyn Controller,
+    opts: &PushTRunOptions,
+    observe: &mut dyn FnMut(PushTEvent) -> ControlFlow<()>,
+) -> Result<Option<(PushTTrialRecord, PushTTrace)>, PolicyError> {
     let started = Instant::now();
     let bad = |e: ipso_envs::pusht::PushTError| PolicyError::Config(e.to_string());
     env.set_obstacles(trial.obstacle.into_iter().collect());
@@ -125,10 +165,19 @@ pub fn run_pusht_trial(
             plan_state: &state,
             rng: &mut rng,
         })?;
+        let wall_s = call.elapsed().as_secs_f64();
         trace.replans.push(ReplanTime {
-            wall_s: call.elapsed().as_secs_f64(),
+            wall_s,
             planned: decision.planned,
         });
+        let event = PushTEvent::Call {
+            index: replans,
+            wall_s,
+            planned: decision.planned,
+        };
+        if observe(event).is_break() {
+            return Ok(None);
+        }
         replans += 1;
         planner_calls += usize::from(decision.planned);
         for a in decision.actions.chunks_exact(2) {
@@ -140,6 +189,14 @@ pub fn run_pusht_trial(
             history.push(step.obs.keypoints.to_vec());
             if opts.keep_scenes {
                 trace.scenes.push(scene(env, Some(action)));
+            }
+            let event = PushTEvent::Step {
+                index: env.steps(),
+                scene: scene(env, Some(action)),
+                coverage: cov,
+            };
+            if observe(event).is_break() {
+                return Ok(None);
             }
             if step.violation.is_some() {
                 contact = env.last_contact().map(|c| c.name().to_string());
@@ -175,7 +232,7 @@ pub fn run_pusht_trial(
         final_coverage: cov,
     };
     trace.wall_s = started.elapsed().as_secs_f64();
-    Ok((record, trace))
+    Ok(Some((record, trace)))
 }
 
 /// A trial as a line of an episodes file (dynamics training data, or a policy's own successful
