@@ -1,5 +1,5 @@
 //! The `ipso` binary: one subcommand per stage (demo, collect, train, eval, table, replay,
-//! dynamics, bench).
+//! dynamics, bench, export, import, serve).
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -46,6 +46,8 @@ enum Command {
     /// Read a policy from another layout (LeRobot) into a native policy directory.
     #[command(subcommand)]
     Import(cmd::lerobot::ImportCommand),
+    /// A local web page: place obstacles in the maze, watch Policy, PHR, Guided and IPSO run.
+    Serve(cmd::serve::ServeArgs),
 }
 
 /// Tasks of `ipso eval`.
@@ -88,6 +90,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Dynamics(d) => cmd::dynamics::run(d),
         Command::Export(c) => cmd::lerobot::run_export(c),
         Command::Import(c) => cmd::lerobot::run_import(c),
+        Command::Serve(a) => cmd::serve::run(a),
     }
 }
 

@@ -11,14 +11,16 @@ use super::pusht_methods::pusht_controller;
 use super::run_dir::load_eval_policy;
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use ipso_envs::maze::{MazeEnv, MazeLayout, MazeParams, save_image_png};
+use ipso_envs::maze::{Cell, MazeEnv, MazeLayout, MazeParams, save_image_png};
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::maze::{
-    MazeRunOptions, Panel, Placement, ReplanTime, figure1, obstacle_trials, run_maze_trial,
+    MazeRunOptions, MazeTrial, Panel, Placement, ReplanTime, figure1, obstacle_trials,
+    run_maze_trial,
 };
 use ipso_eval::pusht::{
     EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial, write_gif_side_by_side,
 };
+use ipso_policy::DiffusionPolicy;
 use std::path::PathBuf;
 
 /// Arguments of `ipso demo` (all optional).
@@ -41,6 +43,21 @@ pub struct DemoArgs {
 
 /// The demo's methods on the maze, left to right in the picture.
 const MAZE_METHODS: [&str; 3] = ["policy", "phr", "ipso"];
+
+/// The maze trial the demo shows by default (Figure 1's scene); `ipso serve` loads it too.
+pub const MAZE_DEMO_TRIAL: usize = 7;
+
+/// Trial `index` of seed 0's `policy-path` protocol: start, goal and the new obstacle cell on
+/// the policy's route.
+pub fn maze_demo_scene(
+    layout: &MazeLayout,
+    policy: &DiffusionPolicy,
+    index: usize,
+) -> Result<(MazeTrial, Cell)> {
+    obstacle_trials(layout, policy, index + 1, 0, Placement::Uniform)?
+        .pop()
+        .context("no trial")
+}
 
 /// Run the demo.
 pub fn run(a: DemoArgs) -> Result<()> {
@@ -78,15 +95,13 @@ fn report(method: &str, outcome: &str, steps: usize, calls: &[ReplanTime]) {
 fn maze(a: &DemoArgs) -> Result<()> {
     let dir = a.policy.clone().unwrap_or_else(|| "models/maze".into());
     let out = a.out.clone().unwrap_or_else(|| "demo.png".into());
-    let index = a.trial.unwrap_or(7);
+    let index = a.trial.unwrap_or(MAZE_DEMO_TRIAL);
     if index >= 1000 {
         bail!("--trial {index}: the demo shows one of the first 1000 trials");
     }
     let layout = MazeLayout::large();
     let policy = load_eval_policy(&dir, false, 4, "maze")?;
-    let (trial, cell) = obstacle_trials(&layout, &policy, index + 1, 0, Placement::Uniform)?
-        .pop()
-        .context("no trial")?;
+    let (trial, cell) = maze_demo_scene(&layout, &policy, index)?;
     println!(
         "maze demo: start {:?}, goal {:?}, a new obstacle in cell {cell:?} on the policy's route",
         trial.start, trial.goal

@@ -18,6 +18,7 @@ pub mod progress;
 pub mod pusht_methods;
 pub mod replay;
 pub mod run_dir;
+pub mod serve;
 pub mod shard;
 pub mod table;
 pub mod table_pusht;
