@@ -69,7 +69,7 @@ function renderResults() {
       run.error ? "error: " + run.error : run.end ? outcomeText(run.end) : "running…",
       String(run.end ? run.end.steps : run.path.length - 1),
       run.calls.length + " (" + planned.length + ")",
-      run.calls.length ? planS.toFixed(2) + " s planning, slowest call " + maxMs.toFixed(0) + " ms" : "",
+      run.calls.length ? planS.toFixed(2) + " s (slowest call " + maxMs.toFixed(0) + " ms)" : "",
     ];
     cells.forEach((html, i) => { const td = document.createElement("td"); td.innerHTML = html; if (i === 1) { td.className = "outcome " + (run.end ? (run.end.success ? "ok" : "fail") : ""); } tr.appendChild(td); });
     body.appendChild(tr);
@@ -88,7 +88,9 @@ function onEvent(name, data) {
   if (name === "begin") { run.path = [data.start]; }
   else if (name === "step") {
     run.path.push(data.pos); state.stepsDrawn++;
-    if (state.firstStepMs === null) { state.firstStepMs = performance.now() - state.pressedAt; }
+    const ms = performance.now() - state.pressedAt;
+    if (state.firstStepMs === null) state.firstStepMs = ms;
+    if (run.firstStepMs === null) run.firstStepMs = ms;
   } else if (name === "call") {
     run.calls.push(data); if (data.planned) run.switches.push(data.pos);
     if (data.elites) state.elites = data.elites.map((path) => ({ method: data.method, path }));
@@ -103,7 +105,7 @@ async function startRun(methods) {
   if (!state.start || !state.goal) { say("set a start and a goal first"); return; }
   // Runs of other methods on this scene stay drawn; a scene change clears them all.
   say(""); state.firstStepMs = null; state.stepsDrawn = 0;
-  for (const m of methods) state.runs[m] = { path: [], calls: [], switches: [], end: null, error: null };
+  for (const m of methods) state.runs[m] = { path: [], calls: [], switches: [], end: null, error: null, firstStepMs: null };
   state.order = Object.keys(NAMES).filter((m) => state.runs[m]);
   state.pressedAt = performance.now();
   setRunning(true); draw(); renderResults();
@@ -143,7 +145,7 @@ document.getElementById("cancel").addEventListener("click", () => { if (state.ab
 document.querySelectorAll("#runs button").forEach((b) => b.addEventListener("click", () => startRun(b.dataset.methods.split(","))));
 
 fetch("/api/maze").then((r) => r.json()).then((m) => {
-  state.maze = m; const s = Math.floor(Math.min(640 / m.cols, 560 / m.rows));
+  state.maze = m; const s = Math.floor(Math.min(492 / m.cols, 420 / m.rows));
   canvas.width = s * m.cols; canvas.height = s * m.rows;
   state.start = m.preset.start; state.goal = m.preset.goal; draw();
   document.body.dataset.ready = "1";

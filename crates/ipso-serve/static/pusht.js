@@ -62,7 +62,7 @@
       const cells = [NAMES[m], outcome(run), String(run.end ? run.end.steps : run.steps),
         run.calls.length + " (" + planned.length + ")",
         (100 * cov).toFixed(0) + " % (" + (100 * maxCov).toFixed(0) + " %)",
-        run.calls.length ? planS.toFixed(1) + " s planning" : ""];
+        run.calls.length ? planS.toFixed(1) + " s" : ""];
       cells.forEach((text, i) => {
         const td = document.createElement("td"); td.textContent = text;
         if (i === 1) td.className = "outcome " + (run.end ? (run.end.success ? "ok" : "fail") : "");
