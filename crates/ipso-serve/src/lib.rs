@@ -73,7 +73,7 @@ pub async fn serve(listener: tokio::net::TcpListener, config: ServeConfig) -> st
 }
 
 /// Bind `addr`, call `ready` with the bound address (port 0 picks a free one), then serve on
-/// a runtime of its own until the process ends or Ctrl-C.
+/// a runtime of its own until the process ends or Ctrl-C (which drops open runs at once).
 pub fn serve_blocking(
     addr: SocketAddr,
     config: ServeConfig,
@@ -83,13 +83,15 @@ pub fn serve_blocking(
         .worker_threads(2)
         .enable_all()
         .build()?;
-    runtime.block_on(async move {
+    let served = runtime.block_on(async move {
         let listener = tokio::net::TcpListener::bind(addr).await?;
         ready(listener.local_addr()?);
-        axum::serve(listener, router(config))
-            .with_graceful_shutdown(async {
-                let _ = tokio::signal::ctrl_c().await;
-            })
-            .await
-    })
+        tokio::select! {
+            r = axum::serve(listener, router(config)) => r,
+            _ = tokio::signal::ctrl_c() => Ok(()),
+        }
+    });
+    // Runs still computing stop at their next event (their streams are gone); no waiting.
+    runtime.shutdown_background();
+    served
 }

@@ -137,12 +137,14 @@ pub fn open_run(
     let (tx, rx) = mpsc::unbounded_channel::<Event>();
     let state = st.clone();
     tokio::spawn(async move {
-        let Ok(permit) = state.computing.clone().acquire_owned().await else {
+        // Wait for a worker; a client that goes away while it waits frees its slot at once.
+        let permit = tokio::select! {
+            p = state.computing.clone().acquire_owned() => p,
+            () = tx.closed() => return,
+        };
+        let Ok(permit) = permit else {
             return;
         };
-        if tx.is_closed() {
-            return;
-        }
         let worker = tokio::task::spawn_blocking(move || {
             let emit = Emit { tx };
             let done = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

@@ -185,6 +185,40 @@ async fn open_run(addr: std::net::SocketAddr, client: &str) -> TcpStream {
 
 /// POST `body` to `path` on a raw connection and read until the first call event.
 async fn open_raw(addr: std::net::SocketAddr, path: &str, body: &[u8]) -> TcpStream {
+    open_until(addr, path, body, "event: call").await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_leaves_while_queued_is_freed_at_once() {
+    let limits = Limits {
+        max_computing: 1,
+        ..Limits::default()
+    };
+    let addr = start(slow_controllers(), limits).await;
+    let running = open_run(addr, "first").await;
+    // The second run waits for the only worker: its response has begun, no event yet.
+    let body = run_body("second", &["ipso"], &[], 380);
+    let queued = open_until(addr, "/api/maze/run", &body, "\r\n\r\n").await;
+    assert_eq!(active_runs(addr).await, 2);
+    drop(queued);
+    let t0 = Instant::now();
+    while active_runs(addr).await > 1 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(2),
+            "the queued run was not freed"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    drop(running);
+}
+
+/// POST `body` to `path` on a raw connection and read until `marker` has arrived.
+async fn open_until(
+    addr: std::net::SocketAddr,
+    path: &str,
+    body: &[u8],
+    marker: &str,
+) -> TcpStream {
     let mut s = TcpStream::connect(addr).await.unwrap();
     let head = format!(
         "POST {path} HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n\
@@ -195,7 +229,7 @@ async fn open_raw(addr: std::net::SocketAddr, path: &str, body: &[u8]) -> TcpStr
     s.write_all(body).await.unwrap();
     let mut seen = Vec::new();
     let mut buf = [0u8; 4096];
-    while !String::from_utf8_lossy(&seen).contains("event: call") {
+    while !String::from_utf8_lossy(&seen).contains(marker) {
         let n = s.read(&mut buf).await.unwrap();
         assert!(n > 0, "closed early: {}", String::from_utf8_lossy(&seen));
         seen.extend_from_slice(&buf[..n]);
