@@ -20,6 +20,7 @@ pub mod pusht_methods;
 pub mod replay;
 pub mod run_dir;
 pub mod run_lock;
+pub mod serve;
 pub mod shard;
 pub mod table;
 pub mod table_pusht;

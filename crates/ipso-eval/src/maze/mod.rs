@@ -13,7 +13,8 @@ pub use placement::{
     placed_trials,
 };
 pub use runner::{
-    MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace, run_maze_trial,
+    MazeEvent, MazeRunOptions, ReplanTime, TrialPath, TrialRecord, TrialTiming, TrialTrace,
+    run_maze_trial, run_maze_trial_observed,
 };
 pub use timing::{TimingSummary, median};
 pub use trials::{MazeTrial, draw_trial, make_trial, make_trials};
