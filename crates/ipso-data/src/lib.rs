@@ -8,3 +8,4 @@ pub mod normalizer;
 pub mod pusht;
 pub mod windows;
 pub mod zarr;
+mod zarr_check;

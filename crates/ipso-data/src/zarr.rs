@@ -9,7 +9,7 @@ use zarrs::array::data_type::{
     Float32DataType, Float64DataType, Int8DataType, Int16DataType, Int32DataType, Int64DataType,
     UInt8DataType, UInt16DataType, UInt32DataType, UInt64DataType,
 };
-use zarrs::array::{Array as ZArray, ArrayMetadata, ArrayMetadataV2};
+use zarrs::array::{Array as ZArray, ArrayMetadata, ArrayMetadataV2, CodecOptions};
 use zarrs::filesystem::FilesystemStore;
 use zarrs::group::{Group, GroupMetadata};
 use zarrs::metadata::v2::GroupMetadataV2;
@@ -144,6 +144,7 @@ fn open(store: &Path, name: &str) -> Result<ZArray<FilesystemStore>, ZarrError> 
             array: name.to_string(),
         });
     }
+    crate::zarr_check::check_v2_array(store, name, &dir)?;
     let fs = FilesystemStore::new(store).map_err(|e| ZarrError::Read {
         store: store.to_path_buf(),
         array: name.to_string(),
@@ -383,7 +384,10 @@ fn write<T: zarrs::array::Element>(
         .map_err(|e| werr(e.to_string()))?;
     arr.store_metadata().map_err(|e| werr(e.to_string()))?;
     if n > 0 {
-        arr.store_array_subset(&arr.subset_all(), data)
+        // Every chunk is written, even one that holds only the fill value, so that the reader
+        // can refuse a missing chunk as a store that lost a file (zarr_check.rs).
+        let all_chunks = CodecOptions::default().with_store_empty_chunks(true);
+        arr.store_array_subset_opt(&arr.subset_all(), data, &all_chunks)
             .map_err(|e| werr(e.to_string()))?;
     }
     Ok(())

@@ -143,3 +143,67 @@ fn reads_the_real_pusht_store() {
     let act = read_f32(&store, "data/action").unwrap();
     assert_eq!(act.shape, vec![25650, 2]);
 }
+
+/// Rewrite one key of an array's `.zarray`.
+fn edit_meta(array_dir: &Path, key: &str, value: serde_json::Value) {
+    let path = array_dir.join(".zarray");
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    meta[key] = value;
+    std::fs::write(&path, meta.to_string()).unwrap();
+}
+
+#[test]
+fn a_missing_chunk_is_refused_not_read_as_the_fill_value() {
+    let store = scratch("missing-chunk").join("s.zarr");
+    let n = 300_000usize; // several chunks along the first axis
+    let data: Vec<f32> = (0..n * 2).map(|i| i as f32).collect();
+    write_f32(&store, "data/x", &data, &[n, 2]).unwrap();
+    let chunks: Vec<String> = std::fs::read_dir(store.join("data/x"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with('.'))
+        .collect();
+    assert!(chunks.len() >= 2, "{chunks:?}");
+    std::fs::remove_file(store.join("data/x/1.0")).unwrap();
+    let err = read_f32(&store, "data/x").unwrap_err();
+    assert!(matches!(err, ZarrError::BadMetadata { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("chunk 1.0 is missing") && msg.contains("fill value 0"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn big_endian_dtypes_unknown_compressors_and_misfit_chunks_are_refused() {
+    let store = scratch("meta-checks").join("s.zarr");
+    let dir = store.join("data/state");
+    for (key, value, needle) in [
+        ("dtype", serde_json::json!(">f4"), "dtype >f4 is big-endian"),
+        (
+            "compressor",
+            serde_json::json!({"id": "lz4"}),
+            "compressor \"lz4\" is not one this reader decodes",
+        ),
+        ("chunks", serde_json::json!([2]), "do not fit shape [2, 2]"),
+        (
+            "chunks",
+            serde_json::json!([0, 2]),
+            "do not fit shape [2, 2]",
+        ),
+        (
+            "filters",
+            serde_json::json!([{"id": "delta"}]),
+            "filters are not read",
+        ),
+    ] {
+        write_f32(&store, "data/state", &[1.0, 2.0, 3.0, 4.0], &[2, 2]).unwrap();
+        edit_meta(&dir, key, value);
+        let err = read_f32(&store, "data/state").unwrap_err().to_string();
+        assert!(
+            err.contains(needle) && err.contains("data/state"),
+            "{key}: {err}"
+        );
+    }
+}
