@@ -73,14 +73,19 @@ pub enum Task {
 }
 
 impl MethodSettings {
-    /// The maze's defaults.
+    /// The maze's defaults; Guided's step size and guided fraction are the best of its sweep
+    /// on the tuning seeds (docs/experiments.md, docs/sweeps/guided_maze_large_steps.md).
     pub fn maze() -> Self {
         Self {
             margin: 0.3,
             swept_agent: false,
             phr_samples: 10,
             ipso: IpsoConfig::default(),
-            guided: GuidedConfig::default(),
+            guided: GuidedConfig {
+                step_size: 0.2,
+                guided_fraction: 0.5,
+                ..GuidedConfig::default()
+            },
         }
     }
 
