@@ -4,6 +4,10 @@ mod common;
 
 use common::scratch;
 
+/// The `[train]` keys a training config must give.
+const TRAIN: &str =
+    "[train]\nhorizon = 16\nobs_steps = 2\nsteps = 10\nbatch_size = 4\n[train.optim]\nlr = 1e-4\n";
+
 /// Run `ipso ARGS`: exit code and stderr.
 fn ipso(args: &[&str]) -> (i32, String) {
     let (code, _, err) = common::ipso_in(None, args);
@@ -26,18 +30,28 @@ fn missing_and_malformed_configs() {
     let missing_data = dir.join("nodata.toml");
     std::fs::write(
         &missing_data,
-        "out = \"x\"\n[data]\nkind = \"maze\"\npath = \"/nonexistent.zarr\"\n[train]\n",
+        format!("out = \"x\"\n[data]\nkind = \"maze\"\npath = \"/nonexistent.zarr\"\n{TRAIN}"),
     )
     .unwrap();
     let (code, err) = ipso(&["train", "--config", missing_data.to_str().unwrap()]);
     assert_eq!(code, 1);
     assert!(err.contains("nonexistent.zarr"), "{err}");
+    // A key that defines the run is never taken from a default.
+    let no_lr = dir.join("nolr.toml");
+    std::fs::write(
+        &no_lr,
+        "out = \"x\"\n[data]\nkind = \"maze\"\npath = \"/nonexistent.zarr\"\n[train]\nhorizon = 16\nobs_steps = 2\nsteps = 10\nbatch_size = 4\n",
+    )
+    .unwrap();
+    let (code, err) = ipso(&["train", "--config", no_lr.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("`train.optim.lr` is required"), "{err}");
 
     // Mirroring is PushT's symmetry; a maze store is refused before it is read.
     let mirrored_maze = dir.join("mirror.toml");
     std::fs::write(
         &mirrored_maze,
-        "out = \"x\"\n[data]\nkind = \"maze\"\npath = \"/nonexistent.zarr\"\nmirror = true\n[train]\n",
+        format!("out = \"x\"\n[data]\nkind = \"maze\"\npath = \"/nonexistent.zarr\"\nmirror = true\n{TRAIN}"),
     )
     .unwrap();
     let (code, err) = ipso(&["train", "--config", mirrored_maze.to_str().unwrap()]);

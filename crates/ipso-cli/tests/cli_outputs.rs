@@ -270,11 +270,13 @@ fn train_log_has_each_step_once_after_a_kill_and_resume() {
     let dir = scratch("train-log");
     let out = dir.join("run");
     let config = root().join("configs/maze_policy_fourier.toml");
+    let data = format!("data.path={}", common::maze_store(&dir).display());
     let mut args: Vec<String> = ["train", "--config", config.to_str().unwrap()]
         .into_iter()
         .map(String::from)
         .collect();
     args.extend(["--out".into(), out.to_str().unwrap().into()]);
+    args.extend(["--set".into(), data]);
     for set in [
         "train.steps=6",
         "train.batch_size=4",
@@ -331,7 +333,9 @@ fn counts_and_sizes_out_of_bounds_are_clear_errors() {
         "{err}"
     );
     let config = root().join("configs/maze_policy_fourier.toml");
-    let out = scratch("bounds").join("run");
+    let dir = scratch("bounds");
+    let data = format!("data.path={}", common::maze_store(&dir).display());
+    let out = dir.join("run");
     for (set, says) in [
         ("train.network.down_dims=[32,0,128]", "channel width of 0"),
         (
@@ -353,6 +357,8 @@ fn counts_and_sizes_out_of_bounds_are_clear_errors() {
             config.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
+            "--set",
+            &data,
             "--set",
             set,
         ]);

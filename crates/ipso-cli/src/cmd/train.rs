@@ -1,7 +1,7 @@
 //! `ipso train`: train a diffusion policy from a TOML config (see `configs/`).
 
 use super::datasets::{DataSpec, PUSHT_FRAME, load_episodes, load_image_episodes};
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_policy::train::{RunOptions, TrainConfig, Trainer, policy_dir, run_training};
 use serde::Deserialize;
@@ -53,10 +53,34 @@ pub fn read_train_file(path: &std::path::Path, sets: &[String]) -> Result<(Train
         TrainFile::deserialize(doc.clone()).with_context(|| format!("--set {s}"))?;
         text.push_str(&format!("\n# --set {s}\n"));
     }
+    for key in REQUIRED_KEYS {
+        let mut at = Some(&doc);
+        for part in key.split('.') {
+            at = at.and_then(|v| v.get(part));
+        }
+        if at.is_none() {
+            bail!(
+                "invalid config {}: `{key}` is required (a training run never takes it from a \
+                 default)",
+                path.display()
+            );
+        }
+    }
     let file = TrainFile::deserialize(doc)
         .with_context(|| format!("invalid config {}", path.display()))?;
     Ok((file, text))
 }
+
+/// Keys a training config must give itself (or through `--set`): what defines the run.
+const REQUIRED_KEYS: [&str; 7] = [
+    "out",
+    "data.kind",
+    "train.horizon",
+    "train.obs_steps",
+    "train.steps",
+    "train.batch_size",
+    "train.optim.lr",
+];
 
 /// Train a policy.
 pub fn run(a: TrainArgs) -> Result<()> {
@@ -165,6 +189,28 @@ mod tests {
         assert_eq!((file.train.optim.lr, file.train.steps), (3e-4, 7));
         assert_ne!(plain.train.optim.lr, 3e-4);
         assert!(text.ends_with("# --set train.steps=7\n"), "{text}");
+        // A required key left out is named, and --set can give it.
+        let dir = std::env::temp_dir().join(format!("ipso-required-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let full = std::fs::read_to_string(&path).unwrap();
+        for key in ["horizon", "steps", "lr", "batch_size"] {
+            let cut: String = full
+                .lines()
+                .filter(|l| !l.trim_start().starts_with(&format!("{key} =")))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            let file = dir.join(format!("{key}.toml"));
+            std::fs::write(&file, &cut).unwrap();
+            let msg = format!("{:#}", read_train_file(&file, &[]).unwrap_err());
+            assert!(
+                msg.contains(&format!(".{key}` is required")),
+                "{key}: {msg}"
+            );
+        }
+        let cut = dir.join("lr.toml");
+        let (given, _) = read_train_file(&cut, &["train.optim.lr=1e-4".to_string()]).unwrap();
+        assert_eq!(given.train.optim.lr, 1e-4);
+        let _ = std::fs::remove_dir_all(&dir);
         let err = read_train_file(&path, &["train.lrr=1".to_string()]).unwrap_err();
         let msg = format!("{err:#}");
         assert!(

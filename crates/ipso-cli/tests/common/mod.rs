@@ -31,3 +31,22 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+/// A small maze demonstration store (40 episodes of seed 0, made by `ipso collect maze`) in
+/// `dir`, for tests that train: the full store is generated data, not part of the repository.
+pub fn maze_store(dir: &Path) -> PathBuf {
+    let store = dir.join("maze.zarr");
+    let (code, _, err) = ipso_in(
+        None,
+        &[
+            "collect",
+            "maze",
+            "--episodes",
+            "40",
+            "--out",
+            store.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    store
+}
