@@ -144,26 +144,19 @@ fn compute(config: &ServeConfig, run: &MazeRun, emit: &Emit) {
             deadline.check(sent)
         };
         let t0 = std::time::Instant::now();
-        match run_maze_trial_observed(&mut env, &trial, ctrl.as_mut(), &opts, &mut observe) {
-            Ok(Some((record, _))) => {
-                let end = json!({
-                    "method": method, "success": record.success, "reason": record.reason,
-                    "steps": record.steps, "replans": record.replans,
-                    "planner_calls": record.planner_calls, "wall_s": t0.elapsed().as_secs_f64(),
-                });
-                if emit.send("end", end).is_err() {
-                    return;
-                }
-            }
-            Ok(None) if deadline.timed_out => {
-                let _ = fail(deadline.message());
-                return;
-            }
-            Ok(None) => return,
-            Err(e) => {
-                let _ = fail(e.to_string());
-                return;
-            }
+        let outcome = run_maze_trial_observed(&mut env, &trial, ctrl.as_mut(), &opts, &mut observe)
+            .map(|done| {
+                done.map(|(record, _)| {
+                    json!({
+                        "method": method, "success": record.success, "reason": record.reason,
+                        "steps": record.steps, "replans": record.replans,
+                        "planner_calls": record.planner_calls,
+                        "wall_s": t0.elapsed().as_secs_f64(),
+                    })
+                })
+            });
+        if !deadline.send_end(emit, method, outcome) {
+            return;
         }
     }
 }

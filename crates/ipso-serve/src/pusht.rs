@@ -268,27 +268,21 @@ fn compute(config: &ServeConfig, run: &PushTRun, emit: &Emit) {
             deadline.check(sent)
         };
         let t0 = std::time::Instant::now();
-        match run_pusht_trial_observed(&mut env, &trial, ctrl.as_mut(), &opts, &mut observe) {
-            Ok(Some((r, _))) => {
-                let end = json!({
-                    "method": method, "success": r.success, "reason": r.reason,
-                    "contact": r.contact, "steps": r.steps, "replans": r.replans,
-                    "planner_calls": r.planner_calls, "max_coverage": r.max_coverage,
-                    "final_coverage": r.final_coverage, "wall_s": t0.elapsed().as_secs_f64(),
-                });
-                if emit.send("end", end).is_err() {
-                    return;
-                }
-            }
-            Ok(None) if deadline.timed_out => {
-                let _ = fail(deadline.message());
-                return;
-            }
-            Ok(None) => return,
-            Err(e) => {
-                let _ = fail(e.to_string());
-                return;
-            }
+        let outcome =
+            run_pusht_trial_observed(&mut env, &trial, ctrl.as_mut(), &opts, &mut observe).map(
+                |done| {
+                    done.map(|(r, _)| {
+                    json!({
+                        "method": method, "success": r.success, "reason": r.reason,
+                        "contact": r.contact, "steps": r.steps, "replans": r.replans,
+                        "planner_calls": r.planner_calls, "max_coverage": r.max_coverage,
+                        "final_coverage": r.final_coverage, "wall_s": t0.elapsed().as_secs_f64(),
+                    })
+                })
+                },
+            );
+        if !deadline.send_end(emit, method, outcome) {
+            return;
         }
     }
 }

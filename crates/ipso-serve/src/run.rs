@@ -201,4 +201,26 @@ impl Deadline {
     pub fn message(&self) -> String {
         format!("the run passed its time limit ({} s)", self.limit_s)
     }
+
+    /// Send how `method`'s trial ended: its `end` event (the trial finished), the time-limit
+    /// error (the observer stopped it past the limit) or the trial's own error. True when the
+    /// run goes on with its next method; false when the client has gone or the trial did not
+    /// finish.
+    pub fn send_end<E: std::fmt::Display>(
+        &self,
+        emit: &Emit,
+        method: &str,
+        outcome: Result<Option<Value>, E>,
+    ) -> bool {
+        let fail = |message: String| {
+            let _ = emit.send("error", json!({ "method": method, "message": message }));
+            false
+        };
+        match outcome {
+            Ok(Some(end)) => emit.send("end", end).is_ok(),
+            Ok(None) if self.timed_out => fail(self.message()),
+            Ok(None) => false,
+            Err(e) => fail(e.to_string()),
+        }
+    }
 }
