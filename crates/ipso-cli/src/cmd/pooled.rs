@@ -5,9 +5,11 @@
 
 use super::methods::MethodSettings;
 use anyhow::Result;
+use ipso_eval::results::{TrialLine, read_jsonl};
 use ipso_eval::stats::{Count, mcnemar};
 use serde_json::json;
 use std::collections::BTreeMap;
+use std::path::Path;
 
 /// A list of run seeds, as `--seeds` gives it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -59,6 +61,26 @@ impl Outcomes {
         for (t, ok, blocks) in trials {
             self.0.insert((seed, t), (ok, blocks));
         }
+    }
+
+    /// Add the trials of seed `seed` below `trials` from the `results.jsonl` in `dir`, each
+    /// record read as (success, blocks the policy's path) by `outcome`.
+    pub fn add_results<R: serde::de::DeserializeOwned + TrialLine>(
+        &mut self,
+        seed: u64,
+        dir: &Path,
+        trials: usize,
+        outcome: impl Fn(&R) -> (bool, Option<bool>),
+    ) -> Result<()> {
+        let records: Vec<R> = read_jsonl(&dir.join("results.jsonl"))?;
+        self.add(
+            seed,
+            records.iter().filter(|r| r.trial() < trials).map(|r| {
+                let (ok, blocks) = outcome(r);
+                (r.trial(), ok, blocks)
+            }),
+        );
+        Ok(())
     }
 
     /// Successes of all trials with the interval.

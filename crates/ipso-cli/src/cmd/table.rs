@@ -19,7 +19,6 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use ipso_envs::maze::MazeLayout;
 use ipso_eval::maze::{TrialRecord, horizon_moves};
-use ipso_eval::results::read_jsonl;
 use ipso_eval::stats::Count;
 use serde_json::json;
 use std::path::PathBuf;
@@ -199,14 +198,9 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
             let args = column_args(column, seed, p);
             evaluate(&args)?;
             let dir = args.out.as_deref().expect("every column has its own --out");
-            let records: Vec<TrialRecord> = read_jsonl(&dir.join("results.jsonl"))?;
-            outcomes.add(
-                seed,
-                records
-                    .iter()
-                    .filter(|r| r.trial < a.trials)
-                    .map(|r| (r.trial, r.success, r.blocks_policy)),
-            );
+            outcomes.add_results(seed, dir, a.trials, |r: &TrialRecord| {
+                (r.success, r.blocks_policy)
+            })?;
         }
         pooled.push(outcomes);
     }

@@ -21,7 +21,6 @@ use super::table_reports::report_timing;
 use anyhow::{Context, Result};
 use clap::Args;
 use ipso_eval::pusht::PushTTrialRecord;
-use ipso_eval::results::read_jsonl;
 use serde_json::json;
 use std::path::PathBuf;
 
@@ -124,14 +123,9 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             let args = column_args(c, seed);
             let summary = evaluate(&args)?;
             let dir = args.out.as_deref().expect("every column has its own --out");
-            let records: Vec<PushTTrialRecord> = read_jsonl(&dir.join("results.jsonl"))?;
-            outcomes.add(
-                seed,
-                records
-                    .iter()
-                    .filter(|r| r.trial < a.trials)
-                    .map(|r| (r.trial, r.success, None)),
-            );
+            outcomes.add_results(seed, dir, a.trials, |r: &PushTTrialRecord| {
+                (r.success, None)
+            })?;
             let n = summary["trials"].as_f64().unwrap_or(0.0);
             coverage += summary["mean_max_coverage"].as_f64().unwrap_or(0.0) * n;
             reward += summary["mean_max_reward"].as_f64().unwrap_or(0.0) * n;
