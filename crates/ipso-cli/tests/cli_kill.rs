@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{maze_store, root, scratch};
+use common::{assert_same_files, maze_store, root, scratch};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -80,13 +80,7 @@ fn a_killed_eval_resumes_to_the_bytes_of_a_lone_run() {
     let partial = lines(&results);
     assert!(partial < 6, "killed after {partial} of 6 trials");
     run(&strs(&args(&cut)));
-    for f in ["results.jsonl", "paths.jsonl"] {
-        assert_eq!(
-            std::fs::read(lone.join(f)).unwrap(),
-            std::fs::read(cut.join(f)).unwrap(),
-            "{f} after a kill at trial {partial}"
-        );
-    }
+    assert_same_files(&lone, &cut, ["results.jsonl", "paths.jsonl"]);
 }
 
 #[test]
@@ -117,19 +111,16 @@ fn a_killed_table_resumes_to_the_bytes_of_a_lone_run() {
     let ipso = cut.join("s4/ipso-horizon/results.jsonl");
     kill_when(&strs(&args(&cut)), || lines(&ipso) >= 1);
     run(&strs(&args(&cut)));
-    assert_eq!(
-        std::fs::read(lone.join("table.json")).unwrap(),
-        std::fs::read(cut.join("table.json")).unwrap()
+    let columns = std::fs::read_dir(lone.join("s4")).unwrap().map(|e| {
+        Path::new("s4")
+            .join(e.unwrap().file_name())
+            .join("results.jsonl")
+    });
+    assert_same_files(
+        &lone,
+        &cut,
+        columns.chain([Path::new("table.json").to_path_buf()]),
     );
-    for entry in std::fs::read_dir(lone.join("s4")).unwrap() {
-        let name = entry.unwrap().file_name();
-        let f = Path::new("s4").join(&name).join("results.jsonl");
-        assert_eq!(
-            std::fs::read(lone.join(&f)).unwrap(),
-            std::fs::read(cut.join(&f)).unwrap(),
-            "{f:?}"
-        );
-    }
 }
 
 #[test]
@@ -164,12 +155,7 @@ fn a_killed_training_resumes_to_the_bytes_of_a_lone_run() {
     let mut resume = args(&cut);
     resume.push("--resume".into());
     run(&strs(&resume));
-    let f = "policy/model.safetensors";
-    assert_eq!(
-        std::fs::read(lone.join(f)).unwrap(),
-        std::fs::read(cut.join(f)).unwrap(),
-        "{f}"
-    );
+    assert_same_files(&lone, &cut, ["policy/model.safetensors"]);
     // policy.json differs only in its provenance (the command line names the --out).
     let meta = |d: &Path| {
         let mut v: serde_json::Value =

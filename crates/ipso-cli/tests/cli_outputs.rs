@@ -221,18 +221,16 @@ fn a_second_run_into_one_out_is_refused_and_the_first_is_exact() {
     assert!(first.wait().unwrap().success());
     let lone = dir.join("lone");
     assert!(eval(&lone).output().unwrap().status.success());
-    for f in [
-        "results.jsonl",
-        "paths.jsonl",
-        "summary.json",
-        "methods.json",
-    ] {
-        assert_eq!(
-            std::fs::read(shared.join(f)).unwrap(),
-            std::fs::read(lone.join(f)).unwrap(),
-            "{f}"
-        );
-    }
+    common::assert_same_files(
+        &shared,
+        &lone,
+        [
+            "results.jsonl",
+            "paths.jsonl",
+            "summary.json",
+            "methods.json",
+        ],
+    );
 }
 
 #[test]

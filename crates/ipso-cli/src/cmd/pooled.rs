@@ -103,18 +103,16 @@ impl Outcomes {
 
     /// The JSON of a table cell: successes, trials, interval, and the blocking split.
     pub fn cell(&self) -> serde_json::Value {
-        let c = self.count();
-        let mut v = json!({
-            "successes": c.successes,
-            "trials": c.trials,
-            "interval95": [c.low * c.trials as f64, c.high * c.trials as f64],
-        });
+        let count = |c: Count| {
+            json!({
+                "successes": c.successes,
+                "trials": c.trials,
+                "interval95": [c.low * c.trials as f64, c.high * c.trials as f64],
+            })
+        };
+        let mut v = count(self.count());
         if let Some(b) = self.blocking() {
-            v["blocking"] = json!({
-                "successes": b.successes,
-                "trials": b.trials,
-                "interval95": [b.low * b.trials as f64, b.high * b.trials as f64],
-            });
+            v["blocking"] = count(b);
         }
         v
     }

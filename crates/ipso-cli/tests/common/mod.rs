@@ -50,3 +50,21 @@ pub fn maze_store(dir: &Path) -> PathBuf {
     assert_eq!(code, 0, "{err}");
     store
 }
+
+/// Fail the test unless each of `files` (paths relative to both folders) has the same bytes in
+/// `a` and in `b`.
+pub fn assert_same_files<P: AsRef<Path>>(a: &Path, b: &Path, files: impl IntoIterator<Item = P>) {
+    for f in files {
+        let f = f.as_ref();
+        let read = |d: &Path| {
+            std::fs::read(d.join(f)).unwrap_or_else(|e| panic!("{}: {e}", d.join(f).display()))
+        };
+        assert!(
+            read(a) == read(b),
+            "{} differs between {} and {}",
+            f.display(),
+            a.display(),
+            b.display()
+        );
+    }
+}
