@@ -9,7 +9,7 @@ mod trials;
 
 pub use figure::{Panel, figure1, panel_color};
 pub use placement::{
-    HORIZON_SPEED, PlacedTrial, Placement, horizon_moves, obstacle_on_policy_path, obstacle_trials,
+    HORIZON_SPEED, PlacedTrial, Placement, horizon_moves, obstacle_cell, obstacle_trials,
     placed_trials,
 };
 pub use runner::{

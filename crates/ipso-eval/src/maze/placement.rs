@@ -79,7 +79,7 @@ pub struct PlacedTrial {
 /// The obstacle cell of `trial` and whether it blocks the policy's predicted path, or `None`
 /// when no cell can take it (the path never leaves the start and goal cells, no cell lies
 /// within the horizon, or every candidate would cut the goal off).
-pub fn obstacle_on_policy_path(
+pub fn obstacle_cell(
     layout: &MazeLayout,
     trial: &MazeTrial,
     policy: &DiffusionPolicy,
@@ -163,7 +163,7 @@ pub fn placed_trials(
             let mut trial = first;
             for _ in 0..MAX_DRAWS {
                 if let Some((cell, blocks_policy)) =
-                    obstacle_on_policy_path(layout, &trial, policy, seed, placement)?
+                    obstacle_cell(layout, &trial, policy, seed, placement)?
                 {
                     return Ok(PlacedTrial {
                         trial,
