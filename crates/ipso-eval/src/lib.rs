@@ -3,6 +3,7 @@
 
 pub mod maze;
 pub mod pusht;
+pub mod realtime;
 pub mod results;
 pub mod seeds;
 pub mod stats;

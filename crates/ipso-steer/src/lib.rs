@@ -10,6 +10,7 @@ pub mod extensions;
 pub mod guided;
 pub mod ipso;
 pub mod maze;
+pub mod phases;
 pub mod phr;
 pub mod pusht;
 

@@ -6,6 +6,7 @@
 //! To − 1 of the sequence).
 
 use crate::extensions::redirect::Retarget;
+use crate::phases::{Phase, timed};
 use ipso_dynamics::DynamicsModel;
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::{Cell, MazeLayout, MazeParams, ObstacleSet};
@@ -70,7 +71,9 @@ impl MazeObstacleCost {
             .flat_map(|s| s[from * 2..].iter().copied())
             .collect();
         let h = horizon - from;
-        self.dynamics.predict(pos, &tail, h, &mut states);
+        timed(Phase::Dynamics, || {
+            self.dynamics.predict(pos, &tail, h, &mut states)
+        });
         states
             .chunks_exact(h * 2)
             .map(|traj| {

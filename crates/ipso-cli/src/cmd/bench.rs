@@ -8,6 +8,8 @@ use clap::Subcommand;
 pub enum BenchCommand {
     /// U-Net forward, DDIM sampling and a training step.
     Policy(super::bench_policy::BenchPolicyArgs),
+    /// IPSO replans on recorded planning states, by phase (and in PyTorch).
+    Ipso(super::bench_ipso::BenchIpsoArgs),
     /// PushT env steps per second, state and image observations.
     Pusht(super::bench_pusht::BenchPushtArgs),
 }
@@ -16,6 +18,7 @@ pub enum BenchCommand {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Policy(a) => super::bench_policy::run(a),
+        BenchCommand::Ipso(a) => super::bench_ipso::run(a),
         BenchCommand::Pusht(a) => super::bench_pusht::run(a),
     }
 }

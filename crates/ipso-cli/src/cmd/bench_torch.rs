@@ -65,21 +65,40 @@ pub fn run_torch(
     train_batch: usize,
     threads: usize,
 ) -> Result<TorchNumbers, String> {
+    let unet = serde_json::to_string(cfg).map_err(|e| e.to_string())?;
+    let list: Vec<String> = batches.iter().map(ToString::to_string).collect();
+    let args = [
+        "--unet".to_string(),
+        unet,
+        "--batches".to_string(),
+        list.join(","),
+        "--train-batch".to_string(),
+        train_batch.to_string(),
+        "--threads".to_string(),
+        threads.to_string(),
+    ];
+    let text = run_script(python, script, &args)?;
+    parse(&text)
+}
+
+/// Run `python script ARGS --out TMP` (with [`omp_wait_policy`]) and return what it wrote to
+/// TMP; `Err` carries a human-readable reason, with the script's stderr tail when it failed.
+pub fn run_script(python: &Path, script: &Path, args: &[String]) -> Result<String, String> {
     if !script.is_file() {
         return Err(format!("torch script {} not found", script.display()));
     }
-    let unet = serde_json::to_string(cfg).map_err(|e| e.to_string())?;
-    let out = std::env::temp_dir().join(format!("ipso-torch-unet-{}.json", std::process::id()));
-    let list: Vec<String> = batches.iter().map(ToString::to_string).collect();
+    let stem = script
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("torch");
+    let out = std::env::temp_dir().join(format!("ipso-{stem}-{}.json", std::process::id()));
     let mut cmd = Command::new(python);
     if std::env::var_os("OMP_WAIT_POLICY").is_none() {
         cmd.env("OMP_WAIT_POLICY", "PASSIVE");
     }
     let result = cmd
         .arg(script)
-        .args(["--unet", &unet, "--batches", &list.join(",")])
-        .args(["--train-batch", &train_batch.to_string()])
-        .args(["--threads", &threads.to_string()])
+        .args(args)
         .arg("--out")
         .arg(&out)
         .output()
@@ -97,7 +116,7 @@ pub fn run_torch(
     let text = std::fs::read_to_string(&out)
         .map_err(|e| format!("torch script wrote no {}: {e}", out.display()))?;
     let _ = std::fs::remove_file(&out);
-    parse(&text)
+    Ok(text)
 }
 
 /// The OpenMP wait policy the torch child runs with.

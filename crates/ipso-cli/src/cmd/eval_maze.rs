@@ -15,6 +15,7 @@ use ipso_eval::maze::{
     MazeRunOptions, MazeTrial, PlacedTrial, Placement, TrialPath, TrialRecord, TrialTiming,
     TrialTrace, make_trials, placed_trials, run_maze_trial,
 };
+use ipso_eval::realtime::{MAZE_STEP_S, control_period_s, late_calls};
 use ipso_eval::results::{append_jsonl, resume_jsonl};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Controller, PolicyController};
@@ -63,6 +64,10 @@ pub struct EvalMazeArgs {
     /// (slower, same results to 1e-5): to time what the fast path saves.
     #[arg(long)]
     pub reference_unet: bool,
+    /// Real-time check: each trial's timing line lists the calls that ran past the control
+    /// period (the executed chunk's duration on the robot), and the summary counts them.
+    #[arg(long)]
+    pub realtime: bool,
     /// Run only the trials with index ≡ K (mod N), e.g. `0/4` (one job of a job array; a
     /// table's `--merge` joins the shards).
     #[arg(long, value_name = "K/N", value_parser = super::shard::parse_shard)]
@@ -233,6 +238,9 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
     // Path lines of a trial without a result (cut off mid-trial) are dropped too.
     resume_jsonl::<TrialPath>(&paths_path, |t| on_disk.contains(&t))?;
     let mut env = MazeEnv::new(layout.clone(), MazeParams::default())?;
+    let period = a
+        .realtime
+        .then(|| control_period_s(MAZE_STEP_S, policy.meta.action_steps));
     let opts = MazeRunOptions {
         obs_steps: policy.meta.obs_steps,
         seed: a.seed,
@@ -290,6 +298,9 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         let timing = TrialTiming {
             trial: trial.index,
             wall_s: trace.wall_s,
+            late_calls: period
+                .map(|p| late_calls(&trace.replans, p))
+                .unwrap_or_default(),
             replans: trace.replans.clone(),
         };
         append_jsonl(&timing_path, &timing)?;
@@ -332,6 +343,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
         summary["blocking_successes"] = json!(blocking.iter().filter(|r| r.success).count());
     }
     super::run_dir::note_results_on_disk(&mut summary, on_disk.len(), a.trials);
+    super::run_dir::note_realtime(&mut summary, &timings, period);
     let timing = write_summaries(&out, &summary, &timings)?;
     eprintln!(
         "{successes}/{} successes; {:.1} s of trials; median planner call {}; results in {}",

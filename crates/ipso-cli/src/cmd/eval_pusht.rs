@@ -19,6 +19,7 @@ use ipso_eval::pusht::{
     EnvSeeds, PushTRunOptions, PushTScore, PushTTrialRecord, make_pusht_trials, recorded_episode,
     run_pusht_trial, write_gif,
 };
+use ipso_eval::realtime::{control_period_s, late_calls};
 use ipso_eval::results::append_jsonl;
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::schedule::Sampler;
@@ -85,6 +86,10 @@ pub struct EvalPushTArgs {
     /// (slower, same results to 1e-5): to time what the fast path saves.
     #[arg(long)]
     pub reference_unet: bool,
+    /// Real-time check: each trial's timing line lists the calls that ran past the control
+    /// period (the executed chunk's duration on the robot), and the summary counts them.
+    #[arg(long)]
+    pub realtime: bool,
     /// Sample the policy with this many DDIM steps instead of its own `ddim_steps` (in
     /// policy.json; the shipped PushT policy: 50).
     #[arg(long)]
@@ -281,6 +286,10 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         .iter()
         .filter(|t| owned(t.index) && !finished.contains(&t.index))
         .collect();
+    let params = PushTParams::default();
+    let period = a
+        .realtime
+        .then(|| control_period_s(params.dt * params.substeps as f64, policy.meta.action_steps));
     let opts = |index: usize| PushTRunOptions {
         obs_steps: policy.meta.obs_steps,
         seed: a.seed,
@@ -344,6 +353,9 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
             let timing = TrialTiming {
                 trial: trial.index,
                 wall_s: trace.wall_s,
+                late_calls: period
+                    .map(|p| late_calls(&trace.replans, p))
+                    .unwrap_or_default(),
                 replans: trace.replans,
             };
             append_jsonl(&timing_path, &timing)?;
@@ -370,6 +382,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "policy": a.policy.display().to_string(),
     });
     super::run_dir::note_results_on_disk(&mut summary, on_disk.len(), a.trials);
+    super::run_dir::note_realtime(&mut summary, &timings, period);
     let timing = write_summaries(&out, &summary, &timings)?;
     eprintln!(
         "{}/{} successes, mean max coverage {:.3} (mean max reward {:.3}); {:.1} s of trials; results in {}",

@@ -1,6 +1,9 @@
 //! Subcommand implementations, one module each.
 
 pub mod bench;
+pub mod bench_ipso;
+pub mod bench_ipso_states;
+pub mod bench_ipso_torch;
 pub mod bench_policy;
 pub mod bench_pusht;
 pub mod bench_torch;

@@ -237,6 +237,29 @@ pub fn note_results_on_disk(summary: &mut serde_json::Value, on_disk: usize, tri
     }
 }
 
+/// With a control period (`--realtime`), add to `summary` how many calls of `timings` ran past
+/// it, and print the count.
+pub fn note_realtime(
+    summary: &mut serde_json::Value,
+    timings: &[TrialTiming],
+    period: Option<f64>,
+) {
+    let Some(period) = period else { return };
+    let rt = ipso_eval::realtime::RealtimeSummary::of(timings, period);
+    eprintln!(
+        "real time: {} of {} calls ran past the control period of {:.2} s ({} planned; in {} \
+         trials); longest call {}",
+        rt.late_calls,
+        rt.calls,
+        rt.period_s,
+        rt.late_planned_calls,
+        rt.trials_with_late_calls,
+        rt.longest_call_s
+            .map_or("-".to_string(), |s| format!("{s:.3} s"))
+    );
+    summary["realtime"] = serde_json::json!(rt);
+}
+
 /// Write `summary.json` and `timing.json` (the wall-time summary of `timings`) into `out`;
 /// returns the timing summary.
 pub fn write_summaries(

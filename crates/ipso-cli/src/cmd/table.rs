@@ -165,6 +165,7 @@ pub fn run(a: TableMazeArgs) -> Result<()> {
             render: a.render.as_ref().map(|d| d.join(&dir)),
             out: Some(out.join(&dir)),
             reference_unet: false,
+            realtime: false,
             shard: a.shard,
             settings: MethodArgs {
                 preset: column.preset,

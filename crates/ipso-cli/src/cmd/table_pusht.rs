@@ -91,6 +91,7 @@ pub fn run(a: TablePushTArgs) -> Result<()> {
             episodes: None,
             out: Some(out.join(&name)),
             reference_unet: false,
+            realtime: false,
             shard: a.shard,
             ddim_steps: None,
             sampler: None,

@@ -242,6 +242,9 @@ pub struct TrialTiming {
     pub wall_s: f64,
     /// Every controller call of the trial.
     pub replans: Vec<ReplanTime>,
+    /// With `--realtime`: the calls (indices into `replans`) that ran past the control period.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub late_calls: Vec<usize>,
 }
 
 /// One line of `paths.jsonl`: a trial's executed path (for pictures made after the run).

@@ -74,11 +74,13 @@ mod tests {
                 trial: 0,
                 wall_s: 2.0,
                 replans: vec![call(0.1, false), call(0.9, true)],
+                late_calls: Vec::new(),
             },
             TrialTiming {
                 trial: 1,
                 wall_s: 4.0,
                 replans: vec![call(0.3, true), call(0.2, false), call(0.5, true)],
+                late_calls: Vec::new(),
             },
         ];
         let s = TimingSummary::of(&lines);

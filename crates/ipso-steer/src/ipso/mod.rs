@@ -17,6 +17,7 @@ use crate::extensions::finish::FinishPick;
 use crate::extensions::redirect::RedirectedSamples;
 use crate::extensions::variants::PolicyVariants;
 use crate::extensions::{FirstDraw, PickKind, ProposalSource, Replan, SamplePick};
+use crate::phases::{Phase, timed};
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
 use std::sync::Arc;
@@ -145,9 +146,10 @@ impl<C: TaskCost> IpsoController<C> {
     /// with the threshold.
     fn violations(&self, plan_state: &[f64], seqs: &[f32]) -> Vec<f64> {
         let p = &self.policy;
-        let costs = self
-            .cost
-            .evaluate(plan_state, seqs, p.horizon(), p.meta.obs_steps - 1);
+        let from = p.meta.obs_steps - 1;
+        let costs = timed(Phase::EnvCost, || {
+            self.cost.evaluate(plan_state, seqs, p.horizon(), from)
+        });
         costs.iter().map(|c| c.violations).collect()
     }
 
@@ -205,11 +207,13 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         }
         // The reference method: the policy's draws, the picked one checked against G.
         let n = self.cfg.policy_samples;
-        let seqs = p.sample(ctx.obs_history, n, ctx.rng)?;
+        let seqs = timed(Phase::PolicyDraws, || p.sample(ctx.obs_history, n, ctx.rng))?;
         let per = p.horizon() * p.action_dim();
         let from = p.meta.obs_steps - 1;
         let k = self.pick.pick(n, &mut || {
-            self.cost.evaluate(ctx.plan_state, &seqs, p.horizon(), from)
+            timed(Phase::EnvCost, || {
+                self.cost.evaluate(ctx.plan_state, &seqs, p.horizon(), from)
+            })
         });
         let checked = seqs[k * per..(k + 1) * per].to_vec();
         if self.violations(ctx.plan_state, &checked)[0] <= self.cfg.threshold {

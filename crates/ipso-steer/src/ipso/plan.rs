@@ -8,6 +8,7 @@ use crate::cem::{cem_optimize, fit_gaussian};
 use crate::controller::Context;
 use crate::cost::{ProposalSpec, TaskCost};
 use crate::extensions::Replan;
+use crate::phases::{Phase, timed};
 use ipso_policy::error::PolicyError;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -64,9 +65,13 @@ impl<C: TaskCost> IpsoController<C> {
         let mut score = |pop: &[f32]| -> Vec<f64> {
             let mut raw = pop.to_vec();
             p.unnormalize_actions(&mut raw);
-            let env = cost.evaluate(ctx.plan_state, &raw, h, from);
+            let env = timed(Phase::EnvCost, || {
+                cost.evaluate(ctx.plan_state, &raw, h, from)
+            });
             let align = match objective {
-                Objective::Ipso => alignment_cost(&p, &cond, pop, &cfg.alignment, &mut rng),
+                Objective::Ipso => timed(Phase::Alignment, || {
+                    alignment_cost(&p, &cond, pop, &cfg.alignment, &mut rng)
+                }),
                 Objective::PlannerOnly => vec![0.0; env.len()],
             };
             env.iter()

@@ -12,6 +12,7 @@
 //! with the first executed step (index `from` of each sequence), as in [`crate::maze`].
 
 use crate::maze::EnvCost;
+use crate::phases::{Phase, timed};
 use ipso_dynamics::DynamicsModel;
 use ipso_dynamics::pusht::agent_of;
 use ipso_envs::pusht::coverage::coverage;
@@ -157,12 +158,14 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
             return vec![EnvCost::default(); raw.len() / (horizon * 2).max(1)];
         }
         let mut pred = Vec::new();
-        self.dynamics.predict(state, &tail, h, &mut pred);
+        timed(Phase::Dynamics, || {
+            self.dynamics.predict(state, &tail, h, &mut pred)
+        });
         let full = state.len() >= 2 * KEYPOINT_OBS_DIM;
         let start = (self.swept && full).then(|| agent_of(state).0);
         let mut costs = self.cost_of_paths(start, &pred, h, true);
         for m in &self.checkers {
-            m.predict(state, &tail, h, &mut pred);
+            timed(Phase::Dynamics, || m.predict(state, &tail, h, &mut pred));
             for (c, o) in costs
                 .iter_mut()
                 .zip(self.cost_of_paths(start, &pred, h, false))
