@@ -26,6 +26,7 @@ impl DynamicsModel for MazeDynamics {
 
     fn predict(&self, state: &[f64], actions: &[f32], horizon: usize, out: &mut Vec<f64>) {
         out.clear();
+        out.reserve(actions.len());
         for seq in actions.chunks_exact(horizon * 2) {
             let (mut r, mut c) = (state[0], state[1]);
             for a in seq.chunks_exact(2) {

@@ -58,7 +58,11 @@ pub fn alignment_cost(
     for _ in 0..cfg.draws.max(1) {
         let noise: Vec<f32> = if cfg.common_noise {
             let one = ipso_policy::schedule::randn(rng, per);
-            (0..n).flat_map(|_| one.iter().copied()).collect()
+            let mut all = Vec::with_capacity(n * per);
+            for _ in 0..n {
+                all.extend_from_slice(&one);
+            }
+            all
         } else {
             ipso_policy::schedule::randn(rng, n * per)
         };

@@ -57,6 +57,18 @@ pub trait TaskCost: Send + Sync {
     }
 }
 
+/// The part of each sequence of `raw` (N, H, A) from step `from` on, (N, H − from, A): what a
+/// dynamics model predicts from (one allocation of the exact size).
+pub fn executed_tails(raw: &[f32], horizon: usize, action_dim: usize, from: usize) -> Vec<f32> {
+    let per = horizon * action_dim;
+    let n = raw.len() / per.max(1);
+    let mut tail = Vec::with_capacity(n * (horizon - from) * action_dim);
+    for s in raw.chunks_exact(per) {
+        tail.extend_from_slice(&s[from * action_dim..]);
+    }
+    tail
+}
+
 /// Radial proposals for tasks whose actions are target positions (PushT): the radial
 /// displacement proposals of [`crate::maze::radial_proposals`], accumulated from the agent's
 /// position `from` starting at the first executed step `spec.from`, so the executed targets

@@ -66,10 +66,7 @@ impl MazeObstacleCost {
     /// `from` of each sequence.
     pub fn evaluate(&self, pos: &[f64], raw: &[f32], horizon: usize, from: usize) -> Vec<EnvCost> {
         let mut states = Vec::new();
-        let tail: Vec<f32> = raw
-            .chunks_exact(horizon * 2)
-            .flat_map(|s| s[from * 2..].iter().copied())
-            .collect();
+        let tail = crate::cost::executed_tails(raw, horizon, 2, from);
         let h = horizon - from;
         timed(Phase::Dynamics, || {
             self.dynamics.predict(pos, &tail, h, &mut states)

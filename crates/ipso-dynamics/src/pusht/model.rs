@@ -135,12 +135,8 @@ impl DynamicsModel for LearnedDynamics {
             return;
         }
         let n = actions.len() / (horizon * 2);
-        let mut prev: Vec<f64> = (0..n)
-            .flat_map(|_| state[..OBS_DIM].iter().copied())
-            .collect();
-        let mut cur: Vec<f64> = (0..n)
-            .flat_map(|_| state[OBS_DIM..2 * OBS_DIM].iter().copied())
-            .collect();
+        let mut prev: Vec<f64> = state[..OBS_DIM].repeat(n);
+        let mut cur: Vec<f64> = state[OBS_DIM..2 * OBS_DIM].repeat(n);
         out.resize(n * horizon * OBS_DIM, 0.0);
         let mut a = vec![0f64; n * 2];
         // With `exact_agent`: the PD law and each sequence's agent (position, velocity).

@@ -124,13 +124,17 @@ pub fn cem_optimize(
             }
         }
         while pop.len() < cfg.population * d {
-            let z: Vec<f64> = (0..d).map(|_| rng.sample(StandardNormal)).collect();
-            pop.extend((0..d).map(|j| clamp(mean[j] + std[j] * z[j])));
+            // One candidate, its dimensions drawn in order, straight into the population.
+            for j in 0..d {
+                let z: f64 = rng.sample(StandardNormal);
+                pop.push(clamp(mean[j] + std[j] * z));
+            }
             is_seed.push(false);
         }
         let costs = score(&pop);
         let mut order: Vec<usize> = (0..costs.len()).collect();
-        order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
+        // Ties keep the candidates' order (as a stable sort would), without a sort buffer.
+        order.sort_unstable_by(|&a, &b| costs[a].total_cmp(&costs[b]).then(a.cmp(&b)));
         if costs[order[0]] < best.0 {
             best = (
                 costs[order[0]],

@@ -149,10 +149,7 @@ impl<D: DynamicsModel> PushTObstacleCost<D> {
             KEYPOINT_OBS_DIM,
             "PushT G needs keypoint predictions"
         );
-        let tail: Vec<f32> = raw
-            .chunks_exact(horizon * 2)
-            .flat_map(|s| s[from * 2..].iter().copied())
-            .collect();
+        let tail = crate::cost::executed_tails(raw, horizon, 2, from);
         let h = horizon - from;
         if h == 0 {
             return vec![EnvCost::default(); raw.len() / (horizon * 2).max(1)];

@@ -2,6 +2,8 @@
 //! corridor situations with a free cell ahead of the agent.
 #![allow(dead_code)]
 
+pub mod recorded;
+
 use ipso_dynamics::maze::MazeDynamics;
 use ipso_envs::maze::ObstacleSet;
 use ipso_policy::DiffusionPolicy;
