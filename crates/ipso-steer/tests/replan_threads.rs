@@ -1,6 +1,6 @@
 //! A replan's result does not depend on the thread count: on recorded maze and PushT states,
 //! IPSO's decision (the executed actions, the considered sequences, whether it planned) is
-//! bit-identical on 1 and 2 threads.
+//! bit-identical on 1 and 2 threads; and the policy draws made in two batches equal one batch.
 
 mod common;
 
@@ -33,6 +33,27 @@ fn replans_are_bit_identical_on_one_and_two_threads() {
             for (a, b) in one.samples.iter().zip(&two.samples) {
                 assert_eq!(bits(a), bits(b), "{task} state {i}");
             }
+        }
+    }
+}
+
+#[test]
+fn one_draw_then_the_rest_equals_one_batch_of_draws() {
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    // IPSO draws the checked sequence alone and the others only when it plans: the same
+    // generator then gives the same sequences, bit for bit, as one batch of all of them.
+    for task in ["maze", "pusht"] {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/");
+        let policy =
+            ipso_policy::DiffusionPolicy::load(&std::path::Path::new(dir).join(task)).unwrap();
+        for (i, s) in states(task, 2).iter().enumerate() {
+            let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+            let batch = policy.sample(&s.obs_history, 8, &mut rng).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+            let mut split = policy.sample(&s.obs_history, 1, &mut rng).unwrap();
+            split.extend(policy.sample(&s.obs_history, 7, &mut rng).unwrap());
+            assert_eq!(bits(&batch), bits(&split), "{task} state {i}");
         }
     }
 }

@@ -176,6 +176,13 @@ pub trait SamplePick: Send + Sync {
     fn uses_goal(&self) -> bool {
         false
     }
+
+    /// Whether the pick is always the first draw: then IPSO draws it alone, and the other
+    /// draws (the next noise of the same generator, so the same sequences as one batch) only
+    /// when the planner runs.
+    fn first_only(&self) -> bool {
+        false
+    }
 }
 
 /// The reference method's pick: the first draw.
@@ -184,5 +191,9 @@ pub struct FirstDraw;
 impl SamplePick for FirstDraw {
     fn pick(&self, _n: usize, _costs: &mut dyn FnMut() -> Vec<EnvCost>) -> usize {
         0
+    }
+
+    fn first_only(&self) -> bool {
+        true
     }
 }

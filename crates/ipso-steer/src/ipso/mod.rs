@@ -205,12 +205,16 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         if let Some(seq) = lead {
             return Ok(self.follow(seq));
         }
-        // The reference method: the policy's draws, the picked one checked against G.
+        // The reference method: the policy's draws, the picked one checked against G. When the
+        // pick is the first draw, it is drawn alone and the others only if the planner runs.
         let n = self.cfg.policy_samples;
-        let seqs = timed(Phase::PolicyDraws, || p.sample(ctx.obs_history, n, ctx.rng))?;
+        let first = if self.pick.first_only() { 1 } else { n };
+        let mut seqs = timed(Phase::PolicyDraws, || {
+            p.sample(ctx.obs_history, first, ctx.rng)
+        })?;
         let per = p.horizon() * p.action_dim();
         let from = p.meta.obs_steps - 1;
-        let k = self.pick.pick(n, &mut || {
+        let k = self.pick.pick(first, &mut || {
             timed(Phase::EnvCost, || {
                 self.cost.evaluate(ctx.plan_state, &seqs, p.horizon(), from)
             })
@@ -218,6 +222,12 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let checked = seqs[k * per..(k + 1) * per].to_vec();
         if self.violations(ctx.plan_state, &checked)[0] <= self.cfg.threshold {
             return Ok(self.follow(checked));
+        }
+        if first < n {
+            let rest = timed(Phase::PolicyDraws, || {
+                p.sample(ctx.obs_history, n - first, ctx.rng)
+            })?;
+            seqs.extend(rest);
         }
         let best = self.plan(ctx, &seqs)?;
         Ok(Decision {
