@@ -154,14 +154,27 @@ fn every_preset_resolves_for_its_task_and_is_its_shipped_file() {
         .resolve(task)
         .unwrap();
         assert_eq!(by_name, by_file);
-        // Every preset but the paper-literal objective is an extension.
+        // Every preset but the paper-literal objective and the real-time budgets (the
+        // reference method with a smaller search) is an extension.
         assert_eq!(
             by_name.extensions().is_empty(),
-            name == "ipso_literal",
+            name == "ipso_literal" || name.ends_with("_realtime"),
             "{name}: {:?}",
             by_name.extensions()
         );
     }
+    // The real-time budget changes the search's size only.
+    let rt = MethodArgs {
+        methods: Some("maze_realtime".into()),
+        ..Default::default()
+    }
+    .resolve(Task::Maze)
+    .unwrap();
+    let c = &rt.ipso.cem;
+    assert_eq!((c.population, c.elites, c.iterations), (32, 8, 3));
+    let mut same = rt.clone();
+    same.ipso.cem = MethodSettings::maze().ipso.cem;
+    assert_eq!(same, MethodSettings::maze());
     // The paper-literal objective: C_π + G, no margin term, for both tasks.
     for task in [Task::Maze, Task::PushT] {
         let literal = MethodArgs {
