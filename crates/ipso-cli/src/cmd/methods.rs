@@ -14,7 +14,7 @@ use std::path::PathBuf;
 
 /// The named presets (`--methods NAME`): the paper-literal objective, and the extensions the
 /// tables use, as shipped in `configs/methods/`.
-pub const PRESETS: [(&str, &str); 6] = [
+pub const PRESETS: [(&str, &str); 7] = [
     (
         "ipso_literal",
         include_str!("../../../../configs/methods/ipso_literal.toml"),
@@ -38,6 +38,10 @@ pub const PRESETS: [(&str, &str); 6] = [
     (
         "pusht_policy_finish",
         include_str!("../../../../configs/methods/pusht_policy_finish.toml"),
+    ),
+    (
+        "pusht_realtime",
+        include_str!("../../../../configs/methods/pusht_realtime.toml"),
     ),
 ];
 
@@ -132,7 +136,7 @@ pub struct MethodArgs {
     /// Method settings: a TOML file (keys `margin`, `phr_samples`, `swept_agent`, `[ipso]`,
     /// `[ipso.cem]`, `[ipso.alignment]`, `[ipso.extensions]`, `[guided]`) or a preset name
     /// (ipso_literal, maze_ipso_plus, maze_realtime, pusht_ipso_plus, pusht_ipso_plus16,
-    /// pusht_policy_finish); defaults for what it leaves out.
+    /// pusht_policy_finish, pusht_realtime); defaults for what it leaves out.
     #[arg(long, value_name = "FILE|PRESET")]
     pub methods: Option<String>,
     /// Override a setting by its dotted key, after the file (repeatable), e.g.

@@ -175,6 +175,17 @@ fn every_preset_resolves_for_its_task_and_is_its_shipped_file() {
     let mut same = rt.clone();
     same.ipso.cem = MethodSettings::maze().ipso.cem;
     assert_eq!(same, MethodSettings::maze());
+    let rt = MethodArgs {
+        methods: Some("pusht_realtime".into()),
+        ..Default::default()
+    }
+    .resolve(Task::PushT)
+    .unwrap();
+    let c = &rt.ipso.cem;
+    assert_eq!((c.population, c.elites, c.iterations), (64, 32, 3));
+    let mut same = rt.clone();
+    same.ipso.cem = MethodSettings::pusht().ipso.cem;
+    assert_eq!(same, MethodSettings::pusht());
     // The paper-literal objective: C_π + G, no margin term, for both tasks.
     for task in [Task::Maze, Task::PushT] {
         let literal = MethodArgs {
