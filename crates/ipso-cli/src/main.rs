@@ -3,8 +3,7 @@
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-
-mod cmd;
+use ipso_cli::cmd;
 
 /// Implicit Policy-Steered Optimization: train diffusion policies and steer them at run time.
 #[derive(Parser)]

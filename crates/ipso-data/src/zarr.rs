@@ -4,6 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use crate::zarr_check::MAX_READ_ELEMENTS;
+
 use thiserror::Error;
 use zarrs::array::data_type::{
     Float32DataType, Float64DataType, Int8DataType, Int16DataType, Int32DataType, Int64DataType,
@@ -157,6 +159,22 @@ fn open(store: &Path, name: &str) -> Result<ZArray<FilesystemStore>, ZarrError> 
     })
 }
 
+/// Refuse a read of more than [`MAX_READ_ELEMENTS`] elements before anything is allocated.
+fn check_read_size(store: &Path, name: &str, dims: &[u64]) -> Result<(), ZarrError> {
+    let n = dims.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d));
+    match n {
+        Some(n) if n <= MAX_READ_ELEMENTS => Ok(()),
+        _ => Err(ZarrError::Read {
+            store: store.to_path_buf(),
+            array: name.to_string(),
+            reason: format!(
+                "a read of shape {dims:?} is more than the {MAX_READ_ELEMENTS} elements one read \
+                 returns"
+            ),
+        }),
+    }
+}
+
 /// Read every element of `array` as `T`, then convert each with `f`.
 fn retrieve<T, U>(
     arr: &ZArray<FilesystemStore>,
@@ -167,6 +185,7 @@ fn retrieve<T, U>(
 where
     T: zarrs::array::ElementOwned,
 {
+    check_read_size(store, name, arr.shape())?;
     let v: Vec<T> = arr
         .retrieve_array_subset(&arr.subset_all())
         .map_err(|e| ZarrError::Read {
@@ -240,6 +259,8 @@ pub fn read_f32_rows(
     let mut ranges = Vec::with_capacity(shape.len());
     ranges.push(rows.start as u64..rows.end as u64);
     ranges.extend(shape.iter().skip(1).map(|&d| 0..d as u64));
+    let dims: Vec<u64> = ranges.iter().map(|r| r.end - r.start).collect();
+    check_read_size(store, name, &dims)?;
     let subset = zarrs::array::ArraySubset::new_with_ranges(&ranges);
     let data: Vec<f32> = arr
         .retrieve_array_subset(&subset)

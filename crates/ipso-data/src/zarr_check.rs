@@ -9,6 +9,28 @@ use std::path::Path;
 /// Compressor ids the reader decodes (`null`: uncompressed).
 const COMPRESSORS: [&str; 2] = ["blosc", "zstd"];
 
+/// The largest chunk the reader decodes, in bytes (the PushT store's image chunks are 17.8 MB).
+pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// The most elements one read returns (a whole array, or the rows asked for): 2^28, 1 GiB as
+/// `f32`. The PushT store's images (709 M values) are read by rows.
+pub const MAX_READ_ELEMENTS: u64 = 1 << 28;
+
+/// Bytes per element of a v2 dtype string such as `<f4` or `|u1` (8 when it names none, the
+/// widest numeric type, so that the bound errs on the safe side).
+fn item_bytes(dtype: &str) -> u64 {
+    dtype
+        .get(2..)
+        .and_then(|n| n.parse::<u64>().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(8)
+}
+
+/// The product of `dims`, or `None` past `u64`.
+fn elements(dims: &[u64]) -> Option<u64> {
+    dims.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d))
+}
+
 /// Check the `.zarray` of array `name` (folder `dir`) in `store`; a `zarr.json` (v3) array is
 /// left to the library.
 pub fn check_v2_array(store: &Path, name: &str, dir: &Path) -> Result<(), ZarrError> {
@@ -60,6 +82,18 @@ pub fn check_v2_array(store: &Path, name: &str, dir: &Path) -> Result<(), ZarrEr
     if shape.len() != chunks.len() || chunks.contains(&0) {
         return Err(bad(format!(
             "chunks {chunks:?} do not fit shape {shape:?} (one chunk length >= 1 per dimension)"
+        )));
+    }
+    if elements(&shape).is_none() {
+        return Err(bad(format!(
+            "shape {shape:?} has more elements than a u64 counts"
+        )));
+    }
+    let chunk_bytes = elements(&chunks).and_then(|n| n.checked_mul(item_bytes(dtype)));
+    if chunk_bytes.is_none_or(|b| b > MAX_CHUNK_BYTES) {
+        return Err(bad(format!(
+            "chunks {chunks:?} of {dtype} are larger than this reader decodes ({MAX_CHUNK_BYTES} \
+             bytes a chunk)"
         )));
     }
     let sep = meta["dimension_separator"].as_str().unwrap_or(".");

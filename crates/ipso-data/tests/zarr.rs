@@ -207,3 +207,43 @@ fn big_endian_dtypes_unknown_compressors_and_misfit_chunks_are_refused() {
         );
     }
 }
+
+/// A one-array store whose `.zarray` says `shape` and `chunks` of `dtype`, with a tiny chunk 0.
+fn sized_store(tag: &str, shape: u64, chunks: u64, dtype: &str) -> PathBuf {
+    let store = scratch(tag).join("s.zarr");
+    write_f32(&store, "x", &[1.0; 4], &[4]).unwrap();
+    let meta = format!(
+        r#"{{"chunks": [{chunks}], "compressor": null, "dtype": "{dtype}", "fill_value": 0,
+            "filters": null, "order": "C", "shape": [{shape}], "zarr_format": 2}}"#
+    );
+    std::fs::write(store.join("x/.zarray"), meta).unwrap();
+    std::fs::write(store.join("x/0"), [0u8; 16]).unwrap();
+    store
+}
+
+#[test]
+fn sizes_past_the_bounds_are_refused_before_anything_is_read() {
+    // One 8 GiB chunk: refused by the chunk bound (a decoder would allocate it).
+    let store = sized_store("bigchunk", 1 << 30, 1 << 30, "<f8");
+    let err = read_f32(&store, "x").unwrap_err();
+    assert!(matches!(err, ZarrError::BadMetadata { .. }), "{err}");
+    assert!(
+        err.to_string().contains("larger than this reader decodes"),
+        "{err}"
+    );
+    // 2^29 one-byte values in one chunk: the chunk fits, a whole read of them does not.
+    let store = sized_store("bigread", 1 << 29, 1 << 29, "|u1");
+    let err = read_f32(&store, "x").unwrap_err();
+    assert!(matches!(err, ZarrError::Read { .. }), "{err}");
+    assert!(
+        err.to_string().contains("elements one read returns"),
+        "{err}"
+    );
+    // A shape whose element count overflows.
+    let store = sized_store("overflow", u64::MAX, u64::MAX, "|u1");
+    let msg = read_i64(&store, "x").unwrap_err().to_string();
+    assert!(
+        msg.contains("more elements than") || msg.contains("larger than"),
+        "{msg}"
+    );
+}

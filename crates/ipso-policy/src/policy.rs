@@ -234,6 +234,12 @@ impl DiffusionPolicy {
         crate::policy_dir::read_policy_dir(dir)
     }
 
+    /// A policy from the text of its `policy.json` and the bytes of its one
+    /// `model.safetensors`, checked as [`Self::load`] checks a directory.
+    pub fn from_bytes(policy_json: &str, weights: &[u8]) -> Result<Self> {
+        crate::policy_dir::policy_from_bytes(policy_json, weights)
+    }
+
     /// Save to a directory (created if needed).
     pub fn save(&self, dir: &Path) -> Result<()> {
         let image = self.image_part().map(|p| (&p.obs, &p.encoder));

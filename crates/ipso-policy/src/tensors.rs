@@ -13,11 +13,16 @@ pub type ShapedData = (Vec<usize>, Vec<f32>);
 /// converted too, for fixtures holding timesteps).
 pub fn read_tensor_file(path: &Path) -> Result<BTreeMap<String, ShapedData>> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
+    parse_tensors(&bytes, path)
+}
+
+/// [`read_tensor_file`] on the bytes of a safetensors file (`path` only names it in errors).
+pub fn parse_tensors(bytes: &[u8], path: &Path) -> Result<BTreeMap<String, ShapedData>> {
     let bad = |msg: String| PolicyError::Safetensors {
         path: path.to_path_buf(),
         msg,
     };
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(e.to_string()))?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
     let mut out = BTreeMap::new();
     for (name, view) in st.tensors() {
         let raw = view.data();

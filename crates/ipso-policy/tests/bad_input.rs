@@ -61,6 +61,27 @@ fn truncated_and_corrupted_files_are_rejected() {
     assert!(matches!(e, PolicyError::Io { .. }), "{e}");
 }
 
+/// Found by the `policy_dir` fuzz target's inputs (`fuzz/`): a `policy.json` whose channel
+/// width is huge but valid (a multiple of n_groups) aborted the process, the weights' shapes
+/// being checked only after the parameter's random initial values were allocated (here 2^40 x
+/// 64 x 5 floats).
+#[test]
+fn a_huge_width_in_the_config_is_a_shape_error_before_anything_is_allocated() {
+    let weights = read_tensor_file(&fixture_dir().join("model.safetensors")).unwrap();
+    let cfg = UnetConfig {
+        down_dims: vec![16, 32, 1 << 40],
+        ..tiny()
+    };
+    cfg.validate().unwrap();
+    let e = unet_from_tensors(&cfg, &weights, &Device::flex()).unwrap_err();
+    assert!(
+        matches!(&e, PolicyError::ShapeMismatch { name, expected, .. }
+            if name == "diffusion.unet.down_modules.2.0.conv1.block.0.weight"
+                && expected[0] == 1 << 40),
+        "{e}"
+    );
+}
+
 #[test]
 fn missing_misshapen_and_mismatched_tensors_are_named() {
     let device = Device::flex();

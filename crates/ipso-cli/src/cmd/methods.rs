@@ -174,8 +174,6 @@ impl MethodArgs {
     /// The settings: the task's defaults, the file's (or preset's) keys over them, a column's
     /// preset, the `--set` overrides, then the flags, validated.
     pub fn resolve(&self, task: Task) -> Result<MethodSettings> {
-        let mut doc =
-            toml::Value::try_from(MethodSettings::of(task)).context("settings serialise")?;
         let mut layers = Vec::new();
         if let Some(spec) = &self.methods {
             layers.push(methods_text(spec)?);
@@ -183,8 +181,20 @@ impl MethodArgs {
         if let Some(name) = self.preset {
             layers.push(methods_text(name)?);
         }
+        self.resolve_layers(task, &layers)
+    }
+
+    /// [`Self::resolve`] with the texts of `--methods` and the column's preset given, each
+    /// with a label for errors (in that order; `self.methods` and `self.preset` are not read).
+    pub fn resolve_layers(
+        &self,
+        task: Task,
+        layers: &[(String, String)],
+    ) -> Result<MethodSettings> {
+        let mut doc =
+            toml::Value::try_from(MethodSettings::of(task)).context("settings serialise")?;
         for (text, label) in layers {
-            let over: toml::Value = toml::from_str(&text)
+            let over: toml::Value = toml::from_str(text)
                 .with_context(|| format!("{label} is not a valid methods file"))?;
             merge(&mut doc, over);
             MethodSettings::deserialize(doc.clone())

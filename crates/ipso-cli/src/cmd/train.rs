@@ -44,8 +44,17 @@ pub struct TrainFile {
 /// Read and parse a training config, with `sets` (`KEY=VALUE`, dotted keys) laid over it;
 /// returns the config and its text as used (the file's, plus a comment per override).
 pub fn read_train_file(path: &std::path::Path, sets: &[String]) -> Result<(TrainFile, String)> {
-    let mut text = std::fs::read_to_string(path)
+    let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read config {}", path.display()))?;
+    parse_train_file(text, path, sets)
+}
+
+/// [`read_train_file`] on the text of a config (`path` only names it in errors).
+pub fn parse_train_file(
+    mut text: String,
+    path: &std::path::Path,
+    sets: &[String],
+) -> Result<(TrainFile, String)> {
     let mut doc: toml::Value =
         toml::from_str(&text).with_context(|| format!("invalid config {}", path.display()))?;
     for s in sets {
@@ -172,6 +181,21 @@ mod tests {
                 .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             assert!(file.train.steps > 0, "{}", path.display());
         }
+    }
+
+    #[test]
+    fn every_fuzz_seed_of_the_train_target_parses_and_validates() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fuzz/corpus/train_toml");
+        let mut n = 0;
+        for e in std::fs::read_dir(dir).unwrap() {
+            let path = e.unwrap().path();
+            let (file, _) = read_train_file(&path, &[]).unwrap_or_else(|e| panic!("{e:#}"));
+            file.train
+                .validate()
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            n += 1;
+        }
+        assert!(n >= 4, "{n} seeds");
     }
 
     #[test]

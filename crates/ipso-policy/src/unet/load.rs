@@ -32,15 +32,17 @@ impl ModuleMapper for Loader<'_> {
         }
         let name = lerobot_name(&self.path);
         let linear = is_linear_weight(&self.path);
-        let (id, tensor, mapper) = param.consume();
-        let dims = tensor.dims();
+        // Names and shapes are checked before the parameter is initialised: a config's
+        // sizes are only trusted once the weights match them (a mistyped width of 10^10 would
+        // otherwise allocate its random initial values first).
+        let dims: [usize; D] = param.lazy_shape().dims();
         let mut expected = dims.to_vec();
         if linear {
             expected.swap(0, 1);
         }
         let Some((shape, data)) = self.tensors.get(&name) else {
             self.error = Some(PolicyError::MissingTensor(name));
-            return Param::from_mapped_value(id, tensor, mapper);
+            return param;
         };
         if *shape != expected {
             self.error = Some(PolicyError::ShapeMismatch {
@@ -48,8 +50,9 @@ impl ModuleMapper for Loader<'_> {
                 expected,
                 found: shape.clone(),
             });
-            return Param::from_mapped_value(id, tensor, mapper);
+            return param;
         }
+        let (id, tensor, mapper) = param.consume();
         let values = if linear {
             transpose(data, shape[0], shape[1])
         } else {

@@ -218,3 +218,35 @@ fn guided_defaults_are_the_swept_best_on_the_maze_and_unchanged_on_pusht() {
     assert_eq!((pusht.step_size, pusht.guided_fraction), (1.0, 0.25));
     assert_eq!((maze.grad_steps, maze.final_rounds), (5, 2));
 }
+
+#[test]
+fn every_fuzz_seed_of_the_methods_target_resolves() {
+    let dir = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fuzz/corpus/methods_toml"
+    );
+    // IPSO_WRITE_FUZZ_SEEDS=1 (re)writes the seeds that list every key, at each task's
+    // defaults; the others are the shipped presets.
+    if std::env::var_os("IPSO_WRITE_FUZZ_SEEDS").is_some() {
+        for (task, name) in [
+            (Task::Maze, "all_keys_maze"),
+            (Task::PushT, "all_keys_pusht"),
+        ] {
+            let text = toml::to_string(&MethodSettings::of(task)).unwrap();
+            std::fs::write(format!("{dir}/{name}.toml"), text).unwrap();
+        }
+    }
+    let mut n = 0;
+    for e in std::fs::read_dir(dir).unwrap() {
+        let path = e.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let layers = [(text, path.display().to_string())];
+        let args = MethodArgs::default();
+        let ok = [Task::Maze, Task::PushT]
+            .iter()
+            .any(|&t| args.resolve_layers(t, &layers).is_ok());
+        assert!(ok, "{} resolves for neither task", path.display());
+        n += 1;
+    }
+    assert!(n >= 7, "{n} seeds");
+}
