@@ -417,6 +417,23 @@ impl DiffusionPolicy {
         x
     }
 
+    /// Whether `n` draws for one condition equal a draw of `k` followed by a draw of `n − k` with
+    /// the same generator, and [`Self::skip_draws`] can stand for a draw not made: true for
+    /// DDIM, whose only randomness is the initial noise; false for DDPM, which draws every
+    /// row's noise at every step.
+    pub fn draws_split(&self) -> bool {
+        self.meta.schedule.sampler != Sampler::Ddpm
+    }
+
+    /// Advance `rng` past the randomness of `n` DDIM draws for one condition, as
+    /// [`Self::sample`] would consume it, without running the network (see
+    /// [`Self::draws_split`]).
+    pub fn skip_draws(&self, n: usize, rng: &mut impl Rng) {
+        debug_assert!(self.draws_split());
+        // The same calls as the draws' initial noise, so the generator ends where they leave it.
+        let _ = randn(rng, n * self.horizon() * self.action_dim());
+    }
+
     /// Draw `n` action sequences in raw units for each raw observation history in `obs`
     /// (B, To · obs_dim) → (B · n, H, A).
     pub fn sample(&self, obs: &[f32], n: usize, rng: &mut impl Rng) -> Result<Vec<f32>> {

@@ -54,6 +54,19 @@ fn one_draw_then_the_rest_equals_one_batch_of_draws() {
             let mut split = policy.sample(&s.obs_history, 1, &mut rng).unwrap();
             split.extend(policy.sample(&s.obs_history, 7, &mut rng).unwrap());
             assert_eq!(bits(&batch), bits(&split), "{task} state {i}");
+            // When IPSO does not plan it skips the other draws' noise: the generator must end
+            // where the full batch leaves it, or every later step of the trial changes.
+            let mut full = ChaCha8Rng::seed_from_u64(i as u64);
+            policy.sample(&s.obs_history, 8, &mut full).unwrap();
+            let mut lazy = ChaCha8Rng::seed_from_u64(i as u64);
+            policy.sample(&s.obs_history, 1, &mut lazy).unwrap();
+            assert!(policy.draws_split());
+            policy.skip_draws(7, &mut lazy);
+            assert_eq!(
+                rand::Rng::random::<u64>(&mut full),
+                rand::Rng::random::<u64>(&mut lazy),
+                "{task} state {i}: the generator after a skip"
+            );
         }
     }
 }

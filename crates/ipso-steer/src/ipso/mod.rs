@@ -206,9 +206,14 @@ impl<C: TaskCost> Controller for IpsoController<C> {
             return Ok(self.follow(seq));
         }
         // The reference method: the policy's draws, the picked one checked against G. When the
-        // pick is the first draw, it is drawn alone and the others only if the planner runs.
+        // pick is the first draw, it is drawn alone and the others only if the planner runs;
+        // otherwise the generator skips their noise, so it moves on as after all n draws.
         let n = self.cfg.policy_samples;
-        let first = if self.pick.first_only() { 1 } else { n };
+        let first = if self.pick.first_only() && p.draws_split() {
+            1
+        } else {
+            n
+        };
         let mut seqs = timed(Phase::PolicyDraws, || {
             p.sample(ctx.obs_history, first, ctx.rng)
         })?;
@@ -221,6 +226,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         });
         let checked = seqs[k * per..(k + 1) * per].to_vec();
         if self.violations(ctx.plan_state, &checked)[0] <= self.cfg.threshold {
+            p.skip_draws(n - first, ctx.rng);
             return Ok(self.follow(checked));
         }
         if first < n {
