@@ -5,7 +5,7 @@
 use ipso_dynamics::pusht::data::recorded_transitions;
 use ipso_envs::pusht::{PushT, PushTParams};
 use ipso_eval::pusht::{
-    EnvSeeds, PushTRunOptions, make_pusht_trials, recorded_episode, run_pusht_trial,
+    EnvSeeds, PolicyInput, PushTRunOptions, make_pusht_trials, recorded_episode, run_pusht_trial,
 };
 use ipso_policy::error::PolicyError;
 use ipso_steer::controller::{Context, Controller, Decision};
@@ -41,6 +41,7 @@ fn a_recorded_episode_replays_to_its_own_observations() {
     let mut env = PushT::new(PushTParams::default());
     let opts = PushTRunOptions {
         obs_steps: 2,
+        input: PolicyInput::Keypoints,
         seed: 3,
         keep_scenes: true,
     };

@@ -3,7 +3,9 @@
 
 use ipso_envs::pusht::coverage::coverage;
 use ipso_envs::pusht::{PushT, PushTParams};
-use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial};
+use ipso_eval::pusht::{
+    EnvSeeds, PolicyInput, PushTRunOptions, make_pusht_trials, run_pusht_trial,
+};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::PolicyController;
 use std::sync::Arc;
@@ -16,6 +18,7 @@ fn shipped_pusht_policy_raises_coverage_from_reference_resets() {
     let mut env = PushT::new(PushTParams::default());
     let opts = PushTRunOptions {
         obs_steps: policy.meta.obs_steps,
+        input: PolicyInput::Keypoints,
         seed: 0,
         keep_scenes: false,
     };

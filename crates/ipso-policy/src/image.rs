@@ -170,8 +170,6 @@ impl DiffusionPolicy {
         rng: &mut impl Rng,
     ) -> Result<Vec<f32>> {
         let cond = self.condition_with_images(obs, images)?;
-        let mut x = self.sample_normalized(&cond, n, rng);
-        self.unnormalize_actions(&mut x);
-        Ok(x)
+        Ok(self.sample_from_condition(&cond, n, rng))
     }
 }

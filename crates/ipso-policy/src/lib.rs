@@ -7,6 +7,7 @@ pub mod fast;
 pub mod features;
 pub mod image;
 pub mod lerobot;
+pub mod obs;
 pub mod policy;
 mod policy_dir;
 pub mod schedule;

@@ -415,9 +415,7 @@ impl DiffusionPolicy {
     /// (B, To · obs_dim) → (B · n, H, A).
     pub fn sample(&self, obs: &[f32], n: usize, rng: &mut impl Rng) -> Result<Vec<f32>> {
         let cond = self.normalize_obs(obs)?;
-        let mut x = self.sample_normalized(&cond, n, rng);
-        self.unnormalize_actions(&mut x);
-        Ok(x)
+        Ok(self.sample_from_condition(&cond, n, rng))
     }
 }
 

@@ -14,7 +14,9 @@ use axum::extract::rejection::BytesRejection;
 use axum::extract::{RawQuery, State};
 use axum::http::StatusCode;
 use ipso_envs::pusht::{Obstacle, ObstacleSampler, Pose, PushT, PushTParams};
-use ipso_eval::pusht::{PushTEvent, PushTRunOptions, PushTTrial, run_pusht_trial_observed};
+use ipso_eval::pusht::{
+    PolicyInput, PushTEvent, PushTRunOptions, PushTTrial, run_pusht_trial_observed,
+};
 use serde::Deserialize;
 use serde_json::{Value, json};
 use std::sync::Arc;
@@ -222,6 +224,7 @@ fn compute(config: &ServeConfig, run: &PushTRun, emit: &Emit) {
     };
     let opts = PushTRunOptions {
         obs_steps: setup.obs_steps,
+        input: PolicyInput::Keypoints,
         seed: 0,
         keep_scenes: false,
     };

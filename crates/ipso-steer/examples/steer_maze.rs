@@ -24,6 +24,7 @@ fn run(ctrl: &mut dyn Controller) -> Result<String, Box<dyn std::error::Error>> 
         let (obs_history, plan_state) = (history.concat(), env.obs().pos);
         let ctx = Context {
             obs_history: &obs_history,
+            frames: None,
             plan_state: &plan_state,
             rng: &mut rng,
         };

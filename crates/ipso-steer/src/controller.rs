@@ -3,17 +3,31 @@
 
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
+use ipso_policy::obs::{Frames, ObsHistory};
 use rand_chacha::ChaCha8Rng;
 use std::sync::Arc;
 
 /// What a controller sees at a replanning step.
 pub struct Context<'a> {
-    /// Raw observation history (To · obs_dim), oldest first.
+    /// Raw observation history (To · obs_dim), oldest first (an image policy: the state
+    /// part of each step).
     pub obs_history: &'a [f32],
+    /// The history's frames (To, C, H, W) in [0, 1], for an image policy; None otherwise.
+    pub frames: Option<Frames<'a>>,
     /// The planning state the dynamics model starts from (maze: the position).
     pub plan_state: &'a [f64],
     /// The trial's generator; every random draw of the controller comes from it.
     pub rng: &'a mut ChaCha8Rng,
+}
+
+impl<'a> Context<'a> {
+    /// The observation the policy reads: the history and, for an image policy, its frames.
+    pub fn observation(&self) -> ObsHistory<'a> {
+        ObsHistory {
+            states: self.obs_history,
+            frames: self.frames,
+        }
+    }
 }
 
 /// What a controller decided.
@@ -66,7 +80,7 @@ impl Controller for PolicyController {
     }
 
     fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
-        let seq = self.policy.sample(ctx.obs_history, 1, ctx.rng)?;
+        let seq = self.policy.sample_obs(&ctx.observation(), 1, ctx.rng)?;
         Ok(Decision {
             actions: executed_slice(&self.policy, &seq).to_vec(),
             samples: vec![seq],

@@ -201,7 +201,7 @@ impl<G: GuidanceCost> Controller for GuidedController<G> {
 
     fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
         let p = &self.policy;
-        let cond = p.normalize_obs(ctx.obs_history)?;
+        let cond = p.condition(&ctx.observation())?;
         let mut x = randn(ctx.rng, p.horizon() * p.action_dim());
         let ts = p.schedule.ddim_timesteps(p.meta.schedule.ddim_steps);
         let first_guided = ((1.0 - self.cfg.guided_fraction) * ts.len() as f64).floor() as usize;

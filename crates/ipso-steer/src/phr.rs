@@ -44,7 +44,7 @@ impl<C: TaskCost> Controller for PhrController<C> {
     fn decide(&mut self, ctx: Context<'_>) -> Result<Decision, PolicyError> {
         let p = &self.policy;
         let per = p.horizon() * p.action_dim();
-        let seqs = p.sample(ctx.obs_history, self.samples, ctx.rng)?;
+        let seqs = p.sample_obs(&ctx.observation(), self.samples, ctx.rng)?;
         let g: Vec<f64> = self
             .cost
             .evaluate(ctx.plan_state, &seqs, p.horizon(), p.meta.obs_steps - 1)

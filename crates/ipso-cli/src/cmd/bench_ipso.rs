@@ -19,7 +19,9 @@ use ipso_envs::maze::{Cell, MazeEnv, MazeLayout, MazeParams};
 use ipso_envs::pusht::{Obstacle, ObstacleSampler, PushT, PushTParams};
 use ipso_eval::maze::median;
 use ipso_eval::maze::{MazeRunOptions, Placement, placed_trials, run_maze_trial};
-use ipso_eval::pusht::{EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial};
+use ipso_eval::pusht::{
+    EnvSeeds, PolicyInput, PushTRunOptions, make_pusht_trials, run_pusht_trial,
+};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::{Context, Controller};
 use ipso_steer::phases::{PhaseTimes, measure};
@@ -226,6 +228,7 @@ fn call(
     let (d, total, phases) = measure(|| {
         ctrl.decide(Context {
             obs_history: &s.obs_history,
+            frames: None,
             plan_state: &s.plan_state,
             rng: &mut rng,
         })
@@ -339,6 +342,7 @@ fn record(a: &BenchIpsoArgs, setup: &Setup, n: usize, path: &PathBuf) -> Result<
                 };
                 let opts = PushTRunOptions {
                     obs_steps: setup.policy.meta.obs_steps,
+                    input: PolicyInput::Keypoints,
                     seed: a.seed,
                     keep_scenes: false,
                 };

@@ -18,7 +18,8 @@ use ipso_eval::maze::{
     run_maze_trial,
 };
 use ipso_eval::pusht::{
-    EnvSeeds, PushTRunOptions, make_pusht_trials, run_pusht_trial, write_gif_side_by_side,
+    EnvSeeds, PolicyInput, PushTRunOptions, make_pusht_trials, run_pusht_trial,
+    write_gif_side_by_side,
 };
 use ipso_policy::DiffusionPolicy;
 use std::path::PathBuf;
@@ -161,6 +162,7 @@ fn pusht(a: &DemoArgs) -> Result<()> {
     let obstacles: Vec<_> = trial.obstacle.into_iter().collect();
     let opts = PushTRunOptions {
         obs_steps: policy.meta.obs_steps,
+        input: PolicyInput::Keypoints,
         seed: 0,
         keep_scenes: true,
     };

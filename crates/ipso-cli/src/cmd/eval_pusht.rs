@@ -7,7 +7,7 @@ use super::planning_model::PlanningModel;
 use super::pusht_methods::pusht_controller;
 use super::run_dir::{
     Resumed, check_same_settings, check_writable_dir, check_writable_file, file_fingerprint,
-    load_eval_policy, policy_fingerprint, resume_run, spec_label, write_summaries,
+    load_any_eval_policy, policy_fingerprint, resume_run, spec_label, write_summaries,
 };
 use super::shard::Shard;
 use anyhow::{Context, Result, bail};
@@ -16,8 +16,8 @@ use ipso_envs::pusht::Obstacle;
 use ipso_envs::pusht::{ObstacleSampler, PushT, PushTParams};
 use ipso_eval::maze::TrialTiming;
 use ipso_eval::pusht::{
-    EnvSeeds, PushTRunOptions, PushTScore, PushTTrialRecord, make_pusht_trials, recorded_episode,
-    run_pusht_trial, write_gif,
+    EnvSeeds, PolicyInput, PushTRunOptions, PushTScore, PushTTrialRecord, make_pusht_trials,
+    recorded_episode, run_pusht_trial, write_gif,
 };
 use ipso_eval::realtime::{control_period_s, late_calls};
 use ipso_eval::results::append_jsonl;
@@ -31,7 +31,8 @@ use std::sync::Arc;
 /// Arguments of `ipso eval pusht`.
 #[derive(Args, Debug, Clone)]
 pub struct EvalPushTArgs {
-    /// Policy directory (a keypoint PushT policy).
+    /// Policy directory: a keypoint PushT policy, or an image one (its `policy.json` has an
+    /// `image` key), which sees the agent position and the rendered 96 x 96 frame per step.
     #[arg(long, default_value = "models/pusht")]
     pub policy: PathBuf,
     /// Method: `policy`, `planner`, `ipso`, `phr` or `guided`.
@@ -126,6 +127,7 @@ struct Prepared {
     seeds: EnvSeeds,
     sampler: Option<ObstacleSampler>,
     policy: Arc<DiffusionPolicy>,
+    input: PolicyInput,
     settings: MethodSettings,
     model: PlanningModel,
     model_file: Option<PathBuf>,
@@ -171,7 +173,9 @@ fn prepare(a: &EvalPushTArgs) -> Result<Prepared> {
             })
         })
         .transpose()?;
-    let mut policy = load_eval_policy(&a.policy, a.reference_unet, 20, "keypoint PushT")?;
+    let mut policy = load_any_eval_policy(&a.policy, a.reference_unet)?;
+    let input = PolicyInput::for_policy(&policy, &PushTParams::default())
+        .with_context(|| format!("{} cannot run PushT", a.policy.display()))?;
     if let Some(steps) = a.ddim_steps {
         policy = Arc::new((*policy).clone().with_ddim_steps(steps)?);
     }
@@ -202,6 +206,7 @@ fn prepare(a: &EvalPushTArgs) -> Result<Prepared> {
         seeds,
         sampler,
         policy,
+        input,
         settings,
         model,
         model_file,
@@ -222,6 +227,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         seeds,
         sampler,
         policy,
+        input,
         settings,
         model,
         model_file,
@@ -292,6 +298,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         .then(|| control_period_s(params.dt * params.substeps as f64, policy.meta.action_steps));
     let opts = |index: usize| PushTRunOptions {
         obs_steps: policy.meta.obs_steps,
+        input,
         seed: a.seed,
         keep_scenes: a.episodes.is_some() || (a.render.is_some() && index < a.render_count),
     };

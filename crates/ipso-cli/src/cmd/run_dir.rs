@@ -20,6 +20,16 @@ pub fn load_policy(dir: &Path) -> Result<Arc<DiffusionPolicy>> {
 }
 
 /// Load an evaluation's policy: on the burn reference path when `reference`, and refused
+/// Load a policy directory for evaluation, on the burn reference path when `reference`,
+/// whatever it observes (the caller checks that).
+pub fn load_any_eval_policy(dir: &Path, reference: bool) -> Result<Arc<DiffusionPolicy>> {
+    let mut policy = load_policy(dir)?;
+    if reference {
+        policy = Arc::new((*policy).clone().with_reference_path(true));
+    }
+    Ok(policy)
+}
+
 /// unless its observation and action widths are the task's (`task` names it in the message).
 pub fn load_eval_policy(
     dir: &Path,
@@ -27,10 +37,7 @@ pub fn load_eval_policy(
     obs_dim: usize,
     task: &str,
 ) -> Result<Arc<DiffusionPolicy>> {
-    let mut policy = load_policy(dir)?;
-    if reference {
-        policy = Arc::new((*policy).clone().with_reference_path(true));
-    }
+    let policy = load_any_eval_policy(dir, reference)?;
     if policy.meta.obs_dim != obs_dim || policy.action_dim() != 2 {
         bail!(
             "{} is not a {task} policy (obs_dim {}, action_dim {}; expected {obs_dim} and 2)",

@@ -154,6 +154,7 @@ pub fn run_maze_trial_observed(
         let call = Instant::now();
         let decision = controller.decide(Context {
             obs_history: &flat,
+            frames: None,
             plan_state: &pos,
             rng: &mut rng,
         })?;

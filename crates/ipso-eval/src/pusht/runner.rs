@@ -1,11 +1,13 @@
 //! Running one PushT trial in receding horizon: the controller decides a chunk from the last
-//! To keypoint observations, the chunk is executed step by step, until success (coverage >
-//! 0.95), an obstacle contact, or the step limit (300).
+//! To observations of the policy's input ([`PolicyInput`]: keypoints, or the agent and a
+//! rendered frame), the chunk is executed step by step, until success (coverage > 0.95), an
+//! obstacle contact, or the step limit (300).
 //!
 //! The planning state handed to controllers (and through them to dynamics models) is
 //! [`ipso_dynamics::pusht::planning_state`]: the last two keypoint observations and the agent's
 //! velocity (px/s).
 
+use super::observe::{InputHistory, PolicyInput};
 use super::trials::PushTTrial;
 use crate::maze::ReplanTime;
 use crate::seeds::trial_rng;
@@ -25,6 +27,8 @@ use std::time::Instant;
 pub struct PushTRunOptions {
     /// Observation steps To of the policy.
     pub obs_steps: usize,
+    /// What the policy observes per step ([`PolicyInput::for_policy`]).
+    pub input: PolicyInput,
     /// Run seed (each trial derives its own generator from it).
     pub seed: u64,
     /// Keep every step's scene for a GIF.
@@ -84,10 +88,6 @@ pub struct PushTTrace {
     pub scenes: Vec<SceneState>,
 }
 
-fn f32s(v: &[f64]) -> Vec<f32> {
-    v.iter().map(|&x| x as f32).collect()
-}
-
 /// What a PushT trial does as it runs, told to the observer of [`run_pusht_trial_observed`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PushTEvent {
@@ -141,6 +141,7 @@ pub fn run_pusht_trial_observed(
     let mut rng = trial_rng(opts.seed ^ 0x9e57, trial.index);
     let to = opts.obs_steps.max(1);
     let mut history: Vec<Vec<f64>> = vec![obs0.keypoints.to_vec(); to.max(2)];
+    let mut seen = InputHistory::new(opts.input, to, &obs0, env);
     let mut trace = PushTTrace::default();
     let scene = |env: &PushT, action| SceneState {
         agent: env.agent().0,
@@ -157,11 +158,11 @@ pub fn run_pusht_trial_observed(
     let mut contact = None;
     while outcome.is_none() && !env.truncated() {
         let n = history.len();
-        let flat: Vec<f32> = history[n - to..].iter().flat_map(|o| f32s(o)).collect();
         let state = planning_state(&history[n - 2], &history[n - 1], env.agent().1);
         let call = Instant::now();
         let decision = controller.decide(Context {
-            obs_history: &flat,
+            obs_history: seen.states(),
+            frames: seen.frames(),
             plan_state: &state,
             rng: &mut rng,
         })?;
@@ -187,6 +188,7 @@ pub fn run_pusht_trial_observed(
             max_cov = max_cov.max(cov);
             history.remove(0);
             history.push(step.obs.keypoints.to_vec());
+            seen.push(&step.obs, env);
             if opts.keep_scenes {
                 trace.scenes.push(scene(env, Some(action)));
             }

@@ -13,6 +13,7 @@ pub mod variants;
 use crate::maze::EnvCost;
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::error::PolicyError;
+use ipso_policy::obs::{Frames, ObsHistory};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -125,10 +126,36 @@ pub struct Replan<'a> {
     pub policy: &'a DiffusionPolicy,
     /// Raw observation history (To · obs_dim), oldest first.
     pub obs_history: &'a [f32],
+    /// The history's frames, for an image policy (see [`crate::controller::Context`]).
+    pub frames: Option<Frames<'a>>,
     /// The planning state the dynamics model starts from.
     pub plan_state: &'a [f64],
     /// The policy's draws of this replan, raw (N, H, A); empty before they are drawn.
     pub draws: &'a [f32],
+}
+
+impl Replan<'_> {
+    /// The policy's observation `states` (histories like [`Self::obs_history`], one after the
+    /// other) with this replan's frames repeated for each history; `frames` holds the
+    /// repeated frames (left empty for a keypoint policy).
+    pub fn observation_of<'s>(
+        &self,
+        states: &'s [f32],
+        frames: &'s mut Vec<f32>,
+    ) -> ObsHistory<'s> {
+        let Some(f) = self.frames else {
+            return ObsHistory::states(states);
+        };
+        let histories = states.len() / self.obs_history.len().max(1);
+        *frames = f.data.repeat(histories);
+        ObsHistory::with_frames(
+            states,
+            Frames {
+                chw: f.chw,
+                data: frames,
+            },
+        )
+    }
 }
 
 /// More sequences for CEM's initial proposals.

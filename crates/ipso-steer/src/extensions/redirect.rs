@@ -83,7 +83,8 @@ impl ProposalSource for RedirectedSamples {
             return Ok(Vec::new());
         }
         let p = at.policy;
-        let seqs = p.sample(&self.last, 1, rng)?;
+        let mut frames = Vec::new();
+        let seqs = p.sample_obs(&at.observation_of(&self.last, &mut frames), 1, rng)?;
         Ok(seqs
             .chunks_exact(p.horizon() * p.action_dim())
             .map(<[f32]>::to_vec)
@@ -115,7 +116,8 @@ impl ProposalSource for RedirectedSamples {
             return Ok(None);
         };
         let p = at.policy;
-        let seqs = p.sample(&obs, 1, rng)?;
+        let mut frames = Vec::new();
+        let seqs = p.sample_obs(&at.observation_of(&obs, &mut frames), 1, rng)?;
         let seq = seqs[..p.horizon() * p.action_dim()].to_vec();
         if !free(&seq) {
             return Ok(None);

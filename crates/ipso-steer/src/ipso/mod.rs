@@ -179,7 +179,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let p = self.policy.clone();
         self.last_elites.clear();
         if self.objective == Objective::PlannerOnly {
-            let best = self.plan(ctx, &[])?;
+            let best = self.plan(ctx, &[], &[])?;
             return Ok(Decision {
                 actions: executed_slice(&p, &best).to_vec(),
                 samples: vec![best],
@@ -189,6 +189,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let before = Replan {
             policy: &p,
             obs_history: ctx.obs_history,
+            frames: ctx.frames,
             plan_state: ctx.plan_state,
             draws: &[],
         };
@@ -209,9 +210,11 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         // pick is the first draw, it is drawn alone and the others only if the planner runs.
         let n = self.cfg.policy_samples;
         let first = if self.pick.first_only() { 1 } else { n };
+        // The condition once per replan (an image policy encodes its frames here).
+        let cond = timed(Phase::PolicyDraws, || p.condition(&ctx.observation()))?;
         let mut seqs = timed(Phase::PolicyDraws, || {
-            p.sample(ctx.obs_history, first, ctx.rng)
-        })?;
+            p.sample_from_condition(&cond, first, ctx.rng)
+        });
         let per = p.horizon() * p.action_dim();
         let from = p.meta.obs_steps - 1;
         let k = self.pick.pick(first, &mut || {
@@ -225,11 +228,11 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         }
         if first < n {
             let rest = timed(Phase::PolicyDraws, || {
-                p.sample(ctx.obs_history, n - first, ctx.rng)
-            })?;
+                p.sample_from_condition(&cond, n - first, ctx.rng)
+            });
             seqs.extend(rest);
         }
-        let best = self.plan(ctx, &seqs)?;
+        let best = self.plan(ctx, &cond, &seqs)?;
         Ok(Decision {
             actions: executed_slice(&p, &best).to_vec(),
             samples: vec![checked, best],

@@ -14,17 +14,18 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 impl<C: TaskCost> IpsoController<C> {
-    /// CEM's plan (raw, H × A) for the replan `ctx`, given the policy's draws `draws` (raw,
-    /// N × H × A; empty for the planner baseline).
+    /// CEM's plan (raw, H × A) for the replan `ctx`, given the policy's condition `cond`
+    /// ([`ipso_policy::DiffusionPolicy::condition`] of the replan's observation) and its draws
+    /// `draws` (raw, N × H × A); both empty for the planner baseline, which reads neither.
     pub(super) fn plan(
         &mut self,
         ctx: Context<'_>,
+        cond: &[f32],
         draws: &[f32],
     ) -> Result<Vec<f32>, PolicyError> {
         let p = self.policy.clone();
         let (h, a) = (p.horizon(), p.action_dim());
         let from = p.meta.obs_steps - 1;
-        let cond = p.normalize_obs(ctx.obs_history)?;
         let spec = ProposalSpec {
             count: self.cfg.proposals,
             speeds: &self.cfg.speeds,
@@ -38,6 +39,7 @@ impl<C: TaskCost> IpsoController<C> {
         let at = Replan {
             policy: &p,
             obs_history: ctx.obs_history,
+            frames: ctx.frames,
             plan_state: ctx.plan_state,
             draws,
         };
@@ -70,7 +72,7 @@ impl<C: TaskCost> IpsoController<C> {
             });
             let align = match objective {
                 Objective::Ipso => timed(Phase::Alignment, || {
-                    alignment_cost(&p, &cond, pop, &cfg.alignment, &mut rng)
+                    alignment_cost(&p, cond, pop, &cfg.alignment, &mut rng)
                 }),
                 Objective::PlannerOnly => vec![0.0; env.len()],
             };

@@ -66,6 +66,7 @@ pub fn decide_at(
 ) -> Decision {
     ctrl.decide(Context {
         obs_history: o,
+        frames: None,
         plan_state: state,
         rng,
     })

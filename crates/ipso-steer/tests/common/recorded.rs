@@ -84,6 +84,7 @@ pub fn decide(ctrl: &mut dyn Controller, s: &State, seed: u64) -> Decision {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     ctrl.decide(Context {
         obs_history: &s.obs_history,
+        frames: None,
         plan_state: &s.plan_state,
         rng: &mut rng,
     })
