@@ -290,7 +290,9 @@ fn bad_layouts_get_clear_errors() {
             "type": "VISUAL""#,
     );
     std::fs::write(&cfg, body).unwrap();
-    assert!(import_err(&d).contains("vision encoder"));
+    // The fixture's 18-value ENV as an image: not an image shape.
+    let e = import_err(&d);
+    assert!(e.contains("has shape [18], not (C, H, W)"), "{e}");
 }
 
 #[test]

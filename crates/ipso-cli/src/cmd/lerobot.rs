@@ -62,8 +62,23 @@ pub struct ImportLeRobotArgs {
 pub fn run_export(c: ExportCommand) -> Result<()> {
     let ExportCommand::Lerobot(a) = c;
     let policy = load_policy(&a.policy)?;
+    let frame = policy.frame_shape();
+    if frame.is_some() && a.io.is_some() {
+        bail!(
+            "--io writes the round-trip IO file of keypoint policies; {} is an image policy",
+            a.policy.display()
+        );
+    }
     let layout = export_lerobot(&policy, &a.out, a.state_dim)
         .with_context(|| format!("cannot export {} for LeRobot", a.policy.display()))?;
+    if let Some([c, h, w]) = frame {
+        println!(
+            "wrote {} in LeRobot 0.4's layout: observation.state ({}, MIN_MAX) + observation.image ({c} x {h} x {w}, MEAN_STD)",
+            a.out.display(),
+            layout.state
+        );
+        return Ok(());
+    }
     println!(
         "wrote {} in LeRobot 0.4's layout: observation.state ({}) + observation.environment_state ({}), all MIN_MAX",
         a.out.display(),
@@ -109,11 +124,14 @@ pub fn run_import(c: ImportCommand) -> Result<()> {
         .save(&a.out)
         .with_context(|| format!("cannot write the policy to {}", a.out.display()))?;
     let m = &policy.meta;
+    let per_step = match policy.frame_shape() {
+        Some([c, h, w]) => format!("{} state values and a {c} x {h} x {w} image", m.obs_dim),
+        None => format!("{} values (environment state, then state)", m.obs_dim),
+    };
     println!(
-        "wrote {} (statistics from {}): observation {} values per step (environment state, then state), {} steps, {} actions executed of {}",
+        "wrote {} (statistics from {}): observation per step {per_step}, {} steps, {} actions executed of {}",
         a.out.display(),
         stats.describe(),
-        m.obs_dim,
         m.obs_steps,
         m.action_steps,
         m.unet.horizon

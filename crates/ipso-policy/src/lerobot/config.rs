@@ -6,9 +6,11 @@ use super::features::{
     ACTION_KEY, ENV_KEY, Feature, FeatureType, NormMap, ObsLayout, STATE_KEY, features_from_json,
     features_to_json, parse_err,
 };
+use super::vision::{encoder_of, image_feature_width};
 use crate::config::UnetConfig;
 use crate::error::{PolicyError, Result, io_err};
 use crate::schedule::{Sampler, ScheduleConfig};
+use crate::vision::EncoderConfig;
 use serde_json::{Value, json};
 use std::path::Path;
 
@@ -32,17 +34,23 @@ pub struct LeRobotConfig {
     pub obs_steps: usize,
     /// `n_action_steps`.
     pub action_steps: usize,
+    /// The image encoder, when an input is an image (LeRobot's ResNet-18 with GroupNorm at
+    /// the image's shape, `crop_shape` and `spatial_softmax_num_keypoints`).
+    pub encoder: Option<EncoderConfig>,
 }
 
 impl LeRobotConfig {
-    /// The vector parts of an observation step; image inputs are refused until ipso has the
-    /// vision encoder.
+    /// The vector parts of an observation step. With an image input only `observation.state`
+    /// may join it (ipso's image condition is [state, image features]).
     pub fn layout(&self, path: &Path) -> Result<ObsLayout> {
-        if let Some(f) = self.inputs.iter().find(|f| f.kind == FeatureType::Visual) {
+        let image = self.inputs.iter().find(|f| f.kind == FeatureType::Visual);
+        let env = self.inputs.iter().find(|f| f.kind == FeatureType::Env);
+        if let (Some(i), Some(e)) = (image, env) {
             return Err(PolicyError::Config(format!(
-                "{}: image feature `{}` needs the vision encoder, which ipso does not import yet",
+                "{}: image feature `{}` with `{}`: ipso's image policy observes the state and the image only",
                 path.display(),
-                f.name
+                i.name,
+                e.name
             )));
         }
         let width = |key: &str| {
@@ -70,21 +78,18 @@ fn count(cfg: &Value, key: &str, path: &Path) -> Result<usize> {
         .ok_or_else(|| parse_err(path, format!("`{key}` must be a non-negative integer")))
 }
 
-fn text<'a>(cfg: &'a Value, key: &str, default: &'a str, path: &Path) -> Result<&'a str> {
+pub(super) fn text<'a>(
+    cfg: &'a Value,
+    key: &str,
+    default: &'a str,
+    path: &Path,
+) -> Result<&'a str> {
     match cfg.get(key) {
         None => Ok(default),
         Some(v) => v
             .as_str()
             .ok_or_else(|| parse_err(path, format!("`{key}` must be a string"))),
     }
-}
-
-/// Width of one image's features in LeRobot's condition (SpatialSoftmax keypoints, x and y).
-fn image_feature_width(cfg: &Value) -> usize {
-    2 * cfg
-        .get("spatial_softmax_num_keypoints")
-        .and_then(Value::as_u64)
-        .unwrap_or(32) as usize
 }
 
 /// Read and check a LeRobot `config.json`.
@@ -223,6 +228,7 @@ pub fn read_config(path: &Path) -> Result<LeRobotConfig> {
         Some(v) => NormMap::from_json(v, "normalization_mapping", path)?,
         None => NormMap::default(),
     };
+    let encoder = encoder_of(&cfg, &inputs, path)?;
     Ok(LeRobotConfig {
         inputs,
         action,
@@ -231,11 +237,13 @@ pub fn read_config(path: &Path) -> Result<LeRobotConfig> {
         schedule,
         obs_steps,
         action_steps: count(&cfg, "n_action_steps", path)?,
+        encoder,
     })
 }
 
-/// The full `config.json` LeRobot 0.4.4 writes for this policy. The vision settings are
-/// LeRobot's defaults (unused without image inputs); the optimiser and LR-scheduler fields are
+/// The full `config.json` LeRobot 0.4.4 writes for this policy. The vision settings are the
+/// encoder's (crop, keypoints; random crops in training as ipso trains), LeRobot's defaults
+/// without an image input; the optimiser and LR-scheduler fields are
 /// LeRobot's training presets for fine-tuning, not a record of how ipso trained the weights.
 pub fn config_json(cfg: &LeRobotConfig) -> Value {
     let u = &cfg.unet;
@@ -268,11 +276,11 @@ pub fn config_json(cfg: &LeRobotConfig) -> Value {
         "vision_backbone": "resnet18",
         "resize_shape": null,
         "crop_ratio": 1.0,
-        "crop_shape": null,
+        "crop_shape": cfg.encoder.as_ref().map(|e| [e.crop_h, e.crop_w]),
         "crop_is_random": true,
         "pretrained_backbone_weights": null,
         "use_group_norm": true,
-        "spatial_softmax_num_keypoints": 32,
+        "spatial_softmax_num_keypoints": cfg.encoder.as_ref().map_or(32, |e| e.keypoints),
         "use_separate_rgb_encoder_per_camera": false,
     });
     let network = json!({

@@ -2,18 +2,26 @@
 //! `config.json`, `model.safetensors` (the network only, condition columns in LeRobot's order)
 //! and the pre/post-processor pipelines holding the min-max statistics.
 //!
-//! The observation step splits into `observation.environment_state` (its first values) and
-//! `observation.state` (its last `state_dim`, the agent: PushT's keypoint observation is 18
-//! keypoint values, then the agent's x, y). ipso normalises every value min-max, so the
-//! mapping names MIN_MAX for ENV too (LeRobot leaves an unnamed ENV unnormalised).
+//! A keypoint policy's observation step splits into `observation.environment_state` (its
+//! first values) and `observation.state` (its last `state_dim`, the agent: PushT's keypoint
+//! observation is 18 keypoint values, then the agent's x, y). ipso normalises every value
+//! min-max, so the mapping names MIN_MAX for ENV too (LeRobot leaves an unnamed ENV
+//! unnormalised). An image policy's state is `observation.state` and its frame
+//! `observation.image` (MEAN_STD with the policy's per-channel statistics); its encoder's
+//! tensors go under `diffusion.rgb_encoder.` and its condition is already in LeRobot's order
+//! ([state, image features]).
 
 use super::config::{CONFIG_FILE, LeRobotConfig, config_json, write_json};
-use super::features::{ACTION_KEY, Feature, FeatureType, NormMap, ObsLayout, permute_condition};
+use super::features::{
+    ACTION_KEY, Feature, FeatureType, IMAGE_KEY, NormMap, ObsLayout, permute_condition,
+};
 use super::processors::{Stats, write_processors};
+use super::vision::{check_lerobot_encoder, image_stats};
 use crate::error::{PolicyError, Result, io_err};
 use crate::policy::DiffusionPolicy;
 use crate::tensors::write_tensor_file;
 use crate::unet::named_tensors;
+use crate::vision::RGB_ENCODER_PREFIX;
 use crate::weights::WEIGHTS_FILE;
 use ipso_data::normalizer::MinMaxNormalizer;
 use std::collections::BTreeMap;
@@ -27,8 +35,21 @@ pub const DEFAULT_STATE_DIM: usize = 2;
 const MIN_RANGE: f32 = 1e-6;
 
 /// How a policy's observation step splits into LeRobot features: `state_dim` if given, else
-/// the `lerobot.state_dim` an import recorded, else [`DEFAULT_STATE_DIM`].
+/// the `lerobot.state_dim` an import recorded, else [`DEFAULT_STATE_DIM`]. An image policy's
+/// whole state is `observation.state` (a different `state_dim` is an error).
 pub fn export_layout(policy: &DiffusionPolicy, state_dim: Option<usize>) -> Result<ObsLayout> {
+    if policy.image_obs().is_some() {
+        let width = policy.meta.obs_dim;
+        if let Some(s) = state_dim.filter(|&s| s != width) {
+            return Err(PolicyError::Config(format!(
+                "an image policy exports its whole {width}-value state as observation.state (the image is its other input), not {s} values"
+            )));
+        }
+        return Ok(ObsLayout {
+            state: width,
+            env: 0,
+        });
+    }
     let recorded = policy.meta.provenance["lerobot"]["state_dim"]
         .as_u64()
         .map(|v| v as usize);
@@ -72,14 +93,26 @@ pub fn lerobot_config(policy: &DiffusionPolicy, layout: ObsLayout) -> Result<LeR
             m.unet.horizon
         )));
     }
+    let encoder = policy.image_obs().map(|i| i.encoder.clone());
+    let mut inputs = layout.features();
+    if let Some(e) = &encoder {
+        check_lerobot_encoder(e)?;
+        let image = Feature {
+            name: IMAGE_KEY.to_string(),
+            kind: FeatureType::Visual,
+            shape: vec![e.channels, e.image_h, e.image_w],
+        };
+        inputs.insert(0, image);
+    }
     Ok(LeRobotConfig {
-        inputs: layout.features(),
+        inputs,
         action: Feature::vector(ACTION_KEY, FeatureType::Action, m.unet.action_dim),
         norm_map: NormMap::ipso_export(),
         unet: m.unet.clone(),
         schedule: m.schedule.clone(),
         obs_steps: m.obs_steps,
         action_steps: m.action_steps,
+        encoder,
     })
 }
 
@@ -108,6 +141,9 @@ fn min_max_stats(
 pub fn lerobot_stats(policy: &DiffusionPolicy, layout: ObsLayout) -> Stats {
     let m = &policy.meta;
     let mut stats = Stats::new();
+    if let Some(i) = policy.image_obs() {
+        stats.insert(IMAGE_KEY.to_string(), image_stats(&i.norm));
+    }
     for f in layout.features() {
         let range = match f.kind {
             FeatureType::Env => 0..layout.env,
@@ -135,10 +171,16 @@ pub fn export_lerobot(
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     write_json(&dir.join(CONFIG_FILE), &config_json(&cfg))?;
     let mut tensors = named_tensors(&policy.unet);
-    let map = layout.ipso_to_lerobot();
-    for t in &mut tensors {
-        let d = cfg.unet.step_embed_dim;
-        permute_condition(&t.name, &t.shape, &mut t.data, d, cfg.obs_steps, &map)?;
+    match policy.encoder() {
+        // [state, image features]: LeRobot's order already.
+        Some(encoder) => tensors.extend(encoder.named_tensors(RGB_ENCODER_PREFIX)),
+        None => {
+            let map = layout.ipso_to_lerobot();
+            for t in &mut tensors {
+                let d = cfg.unet.step_embed_dim;
+                permute_condition(&t.name, &t.shape, &mut t.data, d, cfg.obs_steps, &map)?;
+            }
+        }
     }
     write_tensor_file(&dir.join(WEIGHTS_FILE), &tensors, None)?;
     write_processors(dir, &cfg.inputs, &cfg.action, &cfg.norm_map, &stats)?;

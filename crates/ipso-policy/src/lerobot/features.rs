@@ -17,7 +17,7 @@ use std::path::Path;
 pub const STATE_KEY: &str = "observation.state";
 /// LeRobot's name of the environment state (PushT: the block keypoints).
 pub const ENV_KEY: &str = "observation.environment_state";
-/// LeRobot's name of a single camera image (the image policy; not imported yet).
+/// LeRobot's name of a single camera image (the image policy's frame).
 pub const IMAGE_KEY: &str = "observation.image";
 /// LeRobot's name of the action.
 pub const ACTION_KEY: &str = "action";
@@ -230,7 +230,8 @@ pub fn features_to_json(features: &[Feature]) -> Value {
 }
 
 /// The vector parts of one observation step: ipso holds [env, state], LeRobot's condition
-/// [state, env]. (An image part will sit between them in LeRobot's condition.)
+/// [state, env] (an image part sits between them in LeRobot's condition; ipso's image policy
+/// has no env).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ObsLayout {
     /// Width of `observation.state`.

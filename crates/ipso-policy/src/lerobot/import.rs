@@ -1,6 +1,7 @@
 //! Import: a LeRobot diffusion checkpoint directory — `config.json`, `model.safetensors`, and
 //! the statistics either in LeRobot 0.4's processor files or (before 0.4) as buffers in the
-//! model — becomes an ipso policy whose observation step is ipso's [environment state, state].
+//! model — becomes an ipso policy whose observation step is ipso's [environment state, state],
+//! or, with an image input, an image policy observing the state and the image.
 
 use super::config::{CONFIG_FILE, LeRobotConfig, read_config};
 use super::features::{Feature, FeatureType, ObsLayout, parse_err, permute_condition};
@@ -8,10 +9,13 @@ use super::processors::{
     NORMALIZER, POSTPROCESSOR_FILE, PREPROCESSOR_FILE, Stats, UNNORMALIZER, min_max,
     read_norm_step, stats_from_buffers,
 };
+use super::vision::{image_feature, image_norm};
 use crate::error::Result;
+use crate::image::ImageObs;
 use crate::policy::{DiffusionPolicy, PolicyMeta};
 use crate::tensors::{ShapedData, read_tensor_file};
 use crate::unet::{ConditionalUnet1d, unet_from_tensors};
+use crate::vision::{ImageNorm, RGB_ENCODER_PREFIX, rgb_encoder_from_tensors};
 use crate::weights::WEIGHTS_FILE;
 use burn::tensor::Device;
 use ipso_data::normalizer::MinMaxNormalizer;
@@ -60,6 +64,18 @@ struct Source<'a> {
 
 impl Source<'_> {
     fn range(&self, f: &Feature) -> Result<(Vec<f32>, Vec<f32>)> {
+        self.check_listed(f)?;
+        min_max(f, self.norm_map.mode(f.kind), self.stats, &self.path)
+    }
+
+    /// The image feature `f`'s mean/std normalisation.
+    fn image(&self, f: &Feature) -> Result<ImageNorm> {
+        self.check_listed(f)?;
+        image_norm(f, self.norm_map.mode(f.kind), self.stats, &self.path)
+    }
+
+    /// Fail unless the step lists `f` as config.json does (when it lists its features).
+    fn check_listed(&self, f: &Feature) -> Result<()> {
         if let Some(listed) = self.listed {
             match listed.iter().find(|g| g.name == f.name) {
                 Some(g) if g.kind == f.kind && g.width() == f.width() => {}
@@ -84,7 +100,7 @@ impl Source<'_> {
                 }
             }
         }
-        min_max(f, self.norm_map.mode(f.kind), self.stats, &self.path)
+        Ok(())
     }
 }
 
@@ -97,16 +113,34 @@ fn normalizer(parts: Vec<(Vec<f32>, Vec<f32>)>) -> MinMaxNormalizer {
     MinMaxNormalizer { min, max }
 }
 
-/// The observation and action normalisers, in ipso's order, and where they came from.
+/// An imported checkpoint's normalisation, in ipso's terms.
+struct Norms {
+    /// The vector observation's min-max ranges, ipso's order.
+    obs: MinMaxNormalizer,
+    /// The action's.
+    action: MinMaxNormalizer,
+    /// The image's mean/std, with an image input.
+    image: Option<ImageNorm>,
+    /// Where the statistics came from.
+    source: StatsLayout,
+}
+
+/// The observation, action and image normalisation, in ipso's order, and where they came
+/// from.
 fn normalizers(
     dir: &Path,
     cfg: &LeRobotConfig,
     tensors: &BTreeMap<String, ShapedData>,
-) -> Result<(MinMaxNormalizer, MinMaxNormalizer, StatsLayout)> {
+) -> Result<Norms> {
     let (pre, post) = (dir.join(PREPROCESSOR_FILE), dir.join(POSTPROCESSOR_FILE));
-    // ipso's observation order: environment state, then state.
-    let mut inputs: Vec<&Feature> = cfg.inputs.iter().collect();
+    // ipso's observation order: environment state, then state (the image apart).
+    let mut inputs: Vec<&Feature> = cfg
+        .inputs
+        .iter()
+        .filter(|f| f.kind != FeatureType::Visual)
+        .collect();
     inputs.sort_by_key(|f| f.kind != FeatureType::Env);
+    let image = image_feature(&cfg.inputs);
     if pre.exists() || post.exists() {
         let n = read_norm_step(dir, PREPROCESSOR_FILE, NORMALIZER)?;
         let u = read_norm_step(dir, POSTPROCESSOR_FILE, UNNORMALIZER)?;
@@ -124,7 +158,12 @@ fn normalizers(
         };
         let o = inputs.iter().map(|f| obs.range(f)).collect::<Result<_>>()?;
         let a = act.range(&cfg.action)?;
-        return Ok((normalizer(o), normalizer(vec![a]), StatsLayout::Processors));
+        return Ok(Norms {
+            obs: normalizer(o),
+            action: normalizer(vec![a]),
+            image: image.map(|f| obs.image(f)).transpose()?,
+            source: StatsLayout::Processors,
+        });
     }
     let mut all = cfg.inputs.clone();
     all.push(cfg.action.clone());
@@ -145,11 +184,12 @@ fn normalizers(
     };
     let o = inputs.iter().map(|f| src.range(f)).collect::<Result<_>>()?;
     let a = src.range(&cfg.action)?;
-    Ok((
-        normalizer(o),
-        normalizer(vec![a]),
-        StatsLayout::ModelBuffers,
-    ))
+    Ok(Norms {
+        obs: normalizer(o),
+        action: normalizer(vec![a]),
+        image: image.map(|f| src.image(f)).transpose()?,
+        source: StatsLayout::ModelBuffers,
+    })
 }
 
 /// Import a LeRobot diffusion checkpoint directory (either layout) as an ipso policy.
@@ -158,21 +198,35 @@ pub fn import_lerobot(dir: &Path) -> Result<(DiffusionPolicy, StatsLayout)> {
     let cfg = read_config(&cfg_path)?;
     let layout: ObsLayout = cfg.layout(&cfg_path)?;
     let mut tensors = read_tensor_file(&dir.join(WEIGHTS_FILE))?;
-    let (obs_normalizer, action_normalizer, source) = normalizers(dir, &cfg, &tensors)?;
-    let map = layout.lerobot_to_ipso();
-    for (name, (shape, data)) in tensors.iter_mut() {
-        let d = cfg.unet.step_embed_dim;
-        permute_condition(name, shape, data, d, cfg.obs_steps, &map)?;
+    let norms = normalizers(dir, &cfg, &tensors)?;
+    let source = norms.source;
+    // With an image the condition is [state, image features] in both (no environment state).
+    if cfg.encoder.is_none() {
+        let map = layout.lerobot_to_ipso();
+        for (name, (shape, data)) in tensors.iter_mut() {
+            let d = cfg.unet.step_embed_dim;
+            permute_condition(name, shape, data, d, cfg.obs_steps, &map)?;
+        }
     }
     let device = Device::flex();
     let unet = unet_from_tensors(&cfg.unet, &tensors, &device)?;
+    let observation = match &cfg.encoder {
+        None => format!(
+            "per step: observation.environment_state ({} values), then observation.state ({})",
+            layout.env, layout.state
+        ),
+        Some(e) => format!(
+            "per step: observation.state ({} values) and observation.image ({} x {} x {})",
+            layout.state, e.channels, e.image_h, e.image_w
+        ),
+    };
     let meta = PolicyMeta {
         obs_dim: layout.width(),
         obs_steps: cfg.obs_steps,
         action_steps: cfg.action_steps,
-        obs_normalizer,
+        obs_normalizer: norms.obs,
         obs_features: Default::default(),
-        action_normalizer,
+        action_normalizer: norms.action,
         unet: cfg.unet,
         schedule: cfg.schedule,
         train_step: 0,
@@ -181,11 +235,16 @@ pub fn import_lerobot(dir: &Path) -> Result<(DiffusionPolicy, StatsLayout)> {
             "statistics": source.describe(),
             "state_dim": layout.state,
             "env_dim": layout.env,
-            "observation": format!(
-                "per step: observation.environment_state ({} values), then observation.state ({})",
-                layout.env, layout.state
-            ),
+            "observation": observation,
         }}),
     };
-    Ok((DiffusionPolicy::new(meta, unet, device)?, source))
+    let policy = match (cfg.encoder, norms.image) {
+        (Some(encoder), Some(norm)) => {
+            let net = rgb_encoder_from_tensors(&encoder, &tensors, RGB_ENCODER_PREFIX)?;
+            let image = ImageObs { encoder, norm };
+            DiffusionPolicy::new_image(meta, unet, image, net, device)?
+        }
+        _ => DiffusionPolicy::new(meta, unet, device)?,
+    };
+    Ok((policy, source))
 }

@@ -7,10 +7,11 @@
 //! - [`processors`]: the statistics in processor files or model buffers;
 //! - [`import`]: a LeRobot directory → an ipso policy (ipso's observation order);
 //! - [`export`]: an ipso policy → LeRobot 0.4's layout;
-//! - [`roundtrip`]: ipso's chunk from given noise and the IO file LeRobot's check reads.
+//! - [`roundtrip`]: ipso's chunk from given noise and the IO file LeRobot's check reads;
+//! - [`vision`]: an image input's encoder settings and statistics.
 //!
-//! Image inputs (`observation.image`) are recognised and refused until ipso has the vision
-//! encoder.
+//! Image policies (`observation.image` + `observation.state`, LeRobot's ResNet-18 encoder
+//! with GroupNorm) are imported and exported as well as keypoint ones.
 
 pub mod config;
 pub mod export;
@@ -18,6 +19,7 @@ pub mod features;
 pub mod import;
 pub mod processors;
 pub mod roundtrip;
+pub mod vision;
 
 pub use config::{LeRobotConfig, read_config};
 pub use export::{DEFAULT_STATE_DIM, export_lerobot};

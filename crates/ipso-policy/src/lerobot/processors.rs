@@ -254,12 +254,23 @@ pub fn write_processors(
     });
     write_json(&dir.join(PREPROCESSOR_FILE), &pre)?;
     write_json(&dir.join(POSTPROCESSOR_FILE), &post)?;
+    // LeRobot broadcasts an image's statistics over (C, H, W): they are kept as (C, 1, 1).
+    let image = |feature: &str| {
+        inputs
+            .iter()
+            .any(|f| f.name == feature && f.kind == FeatureType::Visual)
+    };
     let tensors: Vec<NamedTensor> = stats
         .iter()
         .flat_map(|(feature, m)| {
+            let per_channel = image(feature);
             m.iter().map(move |(stat, v)| NamedTensor {
                 name: format!("{feature}.{stat}"),
-                shape: vec![v.len()],
+                shape: if per_channel {
+                    vec![v.len(), 1, 1]
+                } else {
+                    vec![v.len()]
+                },
                 data: v.clone(),
             })
         })
