@@ -45,7 +45,7 @@ impl PolicyInput {
         match policy.frame_shape() {
             None if obs_dim == KEYPOINT_OBS_DIM => Ok(Self::Keypoints),
             None => Err(PolicyError::Config(format!(
-                "not a PushT policy: it observes {obs_dim} values per step, a keypoint PushT policy {KEYPOINT_OBS_DIM} (and an image one the agent's {AGENT_STATE_DIM} and a frame)"
+                "not a keypoint PushT policy (it observes {obs_dim} values per step, the keypoint observation has {KEYPOINT_OBS_DIM}) nor an image one (the agent's {AGENT_STATE_DIM} values and a frame)"
             ))),
             Some(_) if obs_dim != AGENT_STATE_DIM => Err(PolicyError::Config(format!(
                 "not a PushT image policy: its state has {obs_dim} values per step, PushT's image policy observes the agent's {AGENT_STATE_DIM} (x, y) and a frame"
