@@ -52,7 +52,12 @@ pub enum Objective {
 /// // Two observation steps of (row, col, goal row, goal col): at (1, 1), heading for (1, 4).
 /// let history = [1.0f32, 1.0, 1.0, 4.0, 1.0, 1.0, 1.0, 4.0];
 /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-/// let ctx = Context { obs_history: &history, plan_state: &[1.0, 1.0], rng: &mut rng };
+/// let ctx = Context {
+///     obs_history: &history,
+///     frames: None, // a keypoint policy sees no images
+///     plan_state: &[1.0, 1.0],
+///     rng: &mut rng,
+/// };
 /// let decision = ipso.decide(ctx)?; // the policy's draw would hit it, so IPSO plans
 /// println!("planned {}, next displacements {:?}", decision.planned, decision.actions);
 /// assert!(decision.planned);
