@@ -52,7 +52,12 @@ pub enum Objective {
 /// // Two observation steps of (row, col, goal row, goal col): at (1, 1), heading for (1, 4).
 /// let history = [1.0f32, 1.0, 1.0, 4.0, 1.0, 1.0, 1.0, 4.0];
 /// let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-/// let ctx = Context { obs_history: &history, plan_state: &[1.0, 1.0], rng: &mut rng };
+/// let ctx = Context {
+///     obs_history: &history,
+///     frames: None, // a keypoint policy sees no images
+///     plan_state: &[1.0, 1.0],
+///     rng: &mut rng,
+/// };
 /// let decision = ipso.decide(ctx)?; // the policy's draw would hit it, so IPSO plans
 /// println!("planned {}, next displacements {:?}", decision.planned, decision.actions);
 /// assert!(decision.planned);
@@ -179,7 +184,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let p = self.policy.clone();
         self.last_elites.clear();
         if self.objective == Objective::PlannerOnly {
-            let best = self.plan(ctx, &[])?;
+            let best = self.plan(ctx, &[], &[])?;
             return Ok(Decision {
                 actions: executed_slice(&p, &best).to_vec(),
                 samples: vec![best],
@@ -189,6 +194,7 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         let before = Replan {
             policy: &p,
             obs_history: ctx.obs_history,
+            frames: ctx.frames,
             plan_state: ctx.plan_state,
             draws: &[],
         };
@@ -214,9 +220,11 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         } else {
             n
         };
+        // The condition once per replan (an image policy encodes its frames here).
+        let cond = timed(Phase::PolicyDraws, || p.condition(&ctx.observation()))?;
         let mut seqs = timed(Phase::PolicyDraws, || {
-            p.sample(ctx.obs_history, first, ctx.rng)
-        })?;
+            p.sample_from_condition(&cond, first, ctx.rng)
+        });
         let per = p.horizon() * p.action_dim();
         let from = p.meta.obs_steps - 1;
         let k = self.pick.pick(first, &mut || {
@@ -231,11 +239,11 @@ impl<C: TaskCost> Controller for IpsoController<C> {
         }
         if first < n {
             let rest = timed(Phase::PolicyDraws, || {
-                p.sample(ctx.obs_history, n - first, ctx.rng)
-            })?;
+                p.sample_from_condition(&cond, n - first, ctx.rng)
+            });
             seqs.extend(rest);
         }
-        let best = self.plan(ctx, &seqs)?;
+        let best = self.plan(ctx, &cond, &seqs)?;
         Ok(Decision {
             actions: executed_slice(&p, &best).to_vec(),
             samples: vec![checked, best],
