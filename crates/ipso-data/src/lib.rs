@@ -9,3 +9,4 @@ pub mod pusht;
 pub mod windows;
 pub mod zarr;
 mod zarr_check;
+mod zarr_write;

@@ -10,6 +10,7 @@ pub mod lerobot;
 pub mod obs;
 pub mod policy;
 mod policy_dir;
+mod sampling;
 pub mod schedule;
 pub mod tensors;
 pub mod train;
