@@ -184,7 +184,7 @@ fn collect_refuses_an_existing_store_without_force() {
 #[test]
 fn a_second_run_into_one_out_is_refused_and_the_first_is_exact() {
     let dir = scratch("lock");
-    let eval = |out: &Path| {
+    let eval = |out: &Path, trials: usize| {
         let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_ipso"));
         cmd.current_dir(root()).args([
             "eval",
@@ -192,45 +192,57 @@ fn a_second_run_into_one_out_is_refused_and_the_first_is_exact() {
             "--method",
             "ipso",
             "--trials",
-            "2",
+            &trials.to_string(),
             "--out",
             out.to_str().unwrap(),
         ]);
         cmd
     };
-    let shared = dir.join("shared");
-    let mut first = eval(&shared)
-        .stderr(std::process::Stdio::null())
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    // Wait until the first holds the lock, then start the second.
-    let lock = shared.join(".ipso.lock");
-    let t0 = std::time::Instant::now();
-    while std::fs::read_to_string(&lock).map_or(true, |s| s.trim().is_empty()) {
-        assert!(t0.elapsed().as_secs() < 60, "the first run never locked");
-        std::thread::sleep(std::time::Duration::from_millis(20));
+    // The second run must start while the first holds the lock; a first run that ends sooner
+    // (a fast machine) proves nothing, so it is tried again with more trials.
+    for trials in [4, 16, 64] {
+        let shared = dir.join(format!("shared-{trials}"));
+        let mut first = eval(&shared, trials)
+            .stderr(std::process::Stdio::null())
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // Wait until the first holds the lock, then start the second.
+        let lock = shared.join(".ipso.lock");
+        let t0 = std::time::Instant::now();
+        while std::fs::read_to_string(&lock).map_or(true, |s| s.trim().is_empty()) {
+            assert!(t0.elapsed().as_secs() < 60, "the first run never locked");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let second = eval(&shared, trials).output().unwrap();
+        let first_still_running = first.try_wait().unwrap().is_none();
+        let err = String::from_utf8_lossy(&second.stderr);
+        if second.status.success() && !first_still_running {
+            // The first had finished and let go of the lock: the race was lost, not the test.
+            assert!(first.wait().unwrap().success());
+            continue;
+        }
+        assert_ne!(second.status.code(), Some(0), "{err}");
+        assert!(
+            err.contains(&format!("PID {}", first.id())) && err.contains("--out"),
+            "{err}"
+        );
+        assert!(first.wait().unwrap().success());
+        let lone = dir.join(format!("lone-{trials}"));
+        assert!(eval(&lone, trials).output().unwrap().status.success());
+        common::assert_same_files(
+            &shared,
+            &lone,
+            [
+                "results.jsonl",
+                "paths.jsonl",
+                "summary.json",
+                "methods.json",
+            ],
+        );
+        return;
     }
-    let second = eval(&shared).output().unwrap();
-    let err = String::from_utf8_lossy(&second.stderr);
-    assert_ne!(second.status.code(), Some(0), "{err}");
-    assert!(
-        err.contains(&format!("PID {}", first.id())) && err.contains("--out"),
-        "{err}"
-    );
-    assert!(first.wait().unwrap().success());
-    let lone = dir.join("lone");
-    assert!(eval(&lone).output().unwrap().status.success());
-    common::assert_same_files(
-        &shared,
-        &lone,
-        [
-            "results.jsonl",
-            "paths.jsonl",
-            "summary.json",
-            "methods.json",
-        ],
-    );
+    panic!("every first run ended before the second could start");
 }
 
 #[test]
