@@ -152,9 +152,47 @@ pub fn parse(text: &str) -> Result<TorchNumbers, String> {
     Ok(n)
 }
 
+/// Parse `bench/torch_encoder.py`'s JSON report: its forward medians (as [`parse`]) and the
+/// largest |torch - ipso| feature difference it measured.
+pub fn parse_encoder(text: &str) -> Result<(TorchNumbers, f64), String> {
+    let n = parse(text)?;
+    let v: Value = serde_json::from_str(text).map_err(|e| format!("torch JSON: {e}"))?;
+    let diff = v["max_abs_feature_diff"]
+        .as_f64()
+        .ok_or("torch JSON: no `max_abs_feature_diff`")?;
+    Ok((n, diff))
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{parse, tail};
+    use super::{parse, parse_encoder, tail};
+
+    #[test]
+    fn parses_the_encoder_script_report() {
+        let text = r#"{"impl": "pytorch", "torch": "2.16.0", "threads": 2,
+            "max_abs_feature_diff": 2.5e-6, "results": [
+            {"module": "lerobot.DiffusionRgbEncoder", "params": 11170240, "batch": 1,
+             "forward_ms": 9.5, "reps": 50},
+            {"module": "lerobot.DiffusionRgbEncoder", "params": 11170240, "batch": 128,
+             "forward_ms": 700.25, "reps": 3}]}"#;
+        let (n, diff) = parse_encoder(text).expect("valid");
+        assert_eq!(diff, 2.5e-6);
+        assert_eq!(n.module, "lerobot.DiffusionRgbEncoder");
+        assert_eq!(n.params, 11_170_240);
+        assert_eq!(n.threads, 2);
+        assert_eq!(n.forward_ms(1), Some(9.5));
+        assert_eq!(n.forward_ms(128), Some(700.25));
+        assert_eq!(n.forward_ms(64), None);
+        assert_eq!(n.train, None);
+        // A report without the feature difference (the U-Net script's) is refused.
+        let unet = text.replace("\"max_abs_feature_diff\": 2.5e-6,", "");
+        assert!(
+            parse_encoder(&unet)
+                .unwrap_err()
+                .contains("max_abs_feature_diff")
+        );
+        assert!(parse_encoder("not json").is_err());
+    }
 
     #[test]
     fn parses_the_script_report() {
