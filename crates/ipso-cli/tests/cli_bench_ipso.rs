@@ -1,6 +1,8 @@
 //! `ipso bench ipso` through the binary: it times the recorded maze replans by phase and writes
 //! them as JSON; a states file of the wrong task, of another format or that does not exist is
-//! refused with a message naming it; `--realtime` counts late calls in an eval's summary.
+//! refused with a message naming it; `--realtime` counts late calls in an eval's summary;
+//! `ipso bench policy --encoder` times the image encoder and writes it to its JSON, with the
+//! torch side skipped without a Python, and refuses bad encoder sizes with a message.
 
 mod common;
 use common::{ipso_in, root, scratch};
@@ -132,4 +134,112 @@ fn realtime_eval_counts_the_calls_past_the_control_period() {
     assert_eq!(rt["calls"], calls, "{rt}");
     assert_eq!(rt["late_calls"], late, "{rt}");
     assert_eq!(listed, late);
+}
+
+/// A tiny U-Net and a tiny image encoder for `bench policy`, written in `dir`.
+fn tiny_bench_configs(dir: &std::path::Path, widths: &str) -> (String, String) {
+    let unet = dir.join("unet.toml");
+    std::fs::write(
+        &unet,
+        "action_dim = 2\nhorizon = 16\ncond_dim = 4\ndown_dims = [8, 16]\nkernel_size = 5\n\
+         n_groups = 4\nstep_embed_dim = 8\n",
+    )
+    .unwrap();
+    let enc = dir.join("encoder.toml");
+    std::fs::write(
+        &enc,
+        format!(
+            "channels = 3\nimage_h = 20\nimage_w = 20\ncrop_h = 16\ncrop_w = 16\n\
+             widths = {widths}\nkeypoints = 4\n"
+        ),
+    )
+    .unwrap();
+    (
+        unet.to_str().unwrap().to_string(),
+        enc.to_str().unwrap().to_string(),
+    )
+}
+
+/// `ipso bench policy` on the tiny configs with `extra` flags, without $IPSO_TORCH_PYTHON.
+fn bench_policy(dir: &std::path::Path, widths: &str, extra: &[&str]) -> (i32, String) {
+    let (unet, enc) = tiny_bench_configs(dir, widths);
+    let out = dir.join("policy.json");
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_ipso"));
+    cmd.env_remove("IPSO_TORCH_PYTHON").args([
+        "bench",
+        "policy",
+        "--config",
+        &unet,
+        "--encoder",
+        &enc,
+        "--batches",
+        "1",
+        "--train-batch",
+        "2",
+        "--repeats",
+        "1",
+        "--skip-reference",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let o = cmd.args(extra).output().expect("the binary runs");
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(!err.contains("panicked"), "panic: {err}");
+    (o.status.code().unwrap_or(-1), err)
+}
+
+#[test]
+fn bench_policy_times_the_encoder_without_python() {
+    let dir = scratch("bench-encoder");
+    let (code, err) = bench_policy(&dir, "[16, 16, 32, 32]", &["--encoder-batches", "1,3"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("torch baseline skipped"), "{err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("policy.json")).unwrap()).unwrap();
+    let e = &v["encoder"];
+    assert_eq!(
+        e["config"]["widths"],
+        serde_json::json!([16, 16, 32, 32]),
+        "{e}"
+    );
+    let rows = e["forward"].as_array().expect("encoder forward rows");
+    let batches: Vec<u64> = rows.iter().map(|r| r["batch"].as_u64().unwrap()).collect();
+    assert_eq!(batches, [1, 3], "{e}");
+    for r in rows {
+        assert!(r["ms"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["torch_ms"].is_null(), "{r}");
+    }
+    assert!(e["torch"].is_null(), "{e}");
+    assert!(e["parameters"].as_u64().unwrap() > 0, "{e}");
+
+    // A Python for an encoder LeRobot cannot describe: the torch side says why, the run goes on.
+    let (code, err) = bench_policy(
+        &dir,
+        "[16, 16, 32, 32]",
+        &[
+            "--encoder-batches",
+            "2",
+            "--torch-python",
+            "/nonexistent/python",
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("torch encoder baseline unavailable") && err.contains("resnet18"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bench_policy_refuses_bad_encoder_sizes() {
+    let dir = scratch("bench-encoder-bad");
+    let (code, err) = bench_policy(&dir, "[16, 24, 32, 32]", &[]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("encoder.toml") && err.contains("multiple of 16"),
+        "{err}"
+    );
+    let (code, err) = bench_policy(&dir, "[16, 16, 32, 32]", &["--encoder-batches", "5000"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--encoder-batches"), "{err}");
 }

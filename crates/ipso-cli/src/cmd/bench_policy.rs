@@ -3,7 +3,8 @@
 //! burn autodiff and with the fast hand-written backward pass, medians over repeated runs,
 //! printed and written as JSON; with `--torch-python` (or `IPSO_TORCH_PYTHON`), the PyTorch
 //! baseline (`bench/torch_unet.py`) for the same config in the same run, and the fast/torch
-//! ratios. Nothing is asserted on time.
+//! ratios; with `--encoder`, the image encoder's forward beside LeRobot's (`bench_encoder`).
+//! Nothing is asserted on time.
 
 use super::bench_torch::{
     TORCH_PYTHON_ENV, TorchNumbers, omp_wait_policy, resolve_python, run_torch,
@@ -52,9 +53,20 @@ pub struct BenchPolicyArgs {
     /// The PyTorch baseline script.
     #[arg(long, default_value = "bench/torch_unet.py")]
     pub torch_script: PathBuf,
+    /// Also time the image encoder of these sizes (TOML with the fields of `EncoderConfig`),
+    /// e.g. configs/bench/encoder_resnet18.toml, beside LeRobot's in PyTorch.
+    #[arg(long)]
+    pub encoder: Option<PathBuf>,
+    /// Frames per encoder forward (with `--encoder`).
+    #[arg(long, value_delimiter = ',', default_value = "1,128", value_parser = super::at_least_one)]
+    pub encoder_batches: Vec<usize>,
+    /// The PyTorch encoder baseline script.
+    #[arg(long, default_value = "bench/torch_encoder.py")]
+    pub torch_encoder_script: PathBuf,
 }
 
-fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
+/// Median ms of `repeats` timed calls of `f` after one warm-up call.
+pub(super) fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
     f();
     let mut t: Vec<f64> = (0..repeats)
         .map(|_| {
@@ -216,6 +228,11 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
     let cfg: UnetConfig =
         toml::from_str(&text).with_context(|| format!("invalid config {}", a.config.display()))?;
     cfg.validate().map_err(anyhow::Error::msg)?;
+    let encoder = a
+        .encoder
+        .as_deref()
+        .map(|p| super::bench_encoder::read_config(p, &a.encoder_batches))
+        .transpose()?;
     super::run_dir::check_writable_file("--out", &a.out)?;
     let policy = policy_for(&cfg)?;
     let params: usize = param_values(&policy.unet).iter().map(Vec::len).sum();
@@ -266,7 +283,23 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
         a.train_batch,
         train / fast_train
     );
-    let torch = match resolve_python(a.torch_python.clone()) {
+    let python = resolve_python(a.torch_python.clone());
+    let encoder = match &encoder {
+        None => None,
+        Some(e) => Some(super::bench_encoder::run(
+            e,
+            &a.encoder_batches,
+            a.repeats,
+            threads,
+            python
+                .as_deref()
+                .map(|python| super::bench_encoder::TorchSide {
+                    python,
+                    script: &a.torch_encoder_script,
+                }),
+        )?),
+    };
+    let torch = match python {
         None => {
             eprintln!("torch baseline skipped: pass --torch-python PATH or set {TORCH_PYTHON_ENV}");
             None
@@ -325,6 +358,7 @@ pub fn run(a: BenchPolicyArgs) -> Result<()> {
             "train_step_ms": n.train.map(|t| t.1),
             "omp_wait_policy": omp_wait_policy(),
         })),
+        "encoder": encoder,
     });
     ipso_envs::atomic::write(&a.out, serde_json::to_string_pretty(&report)?)?;
     println!("{}", serde_json::to_string_pretty(&report)?);

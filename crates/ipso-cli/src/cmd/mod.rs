@@ -1,6 +1,7 @@
 //! Subcommand implementations, one module each.
 
 pub mod bench;
+pub mod bench_encoder;
 pub mod bench_ipso;
 pub mod bench_ipso_states;
 pub mod bench_ipso_torch;
