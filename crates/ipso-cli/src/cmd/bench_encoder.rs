@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 const MAX_FRAMES: usize = 4096;
 
 /// The encoder sizes of the TOML file `path` (the fields of `EncoderConfig`), checked, and
-/// the `--encoder-batches` checked against [`MAX_FRAMES`].
+/// the `--encoder-batches` checked against `MAX_FRAMES` (4096).
 pub fn read_config(path: &Path, batches: &[usize]) -> Result<EncoderConfig> {
     if let Some(n) = batches.iter().copied().find(|&n| n > MAX_FRAMES) {
         bail!("--encoder-batches: {n} frames is more than the {MAX_FRAMES} this bench allows");
