@@ -1,8 +1,14 @@
-//! The 6 x 16 GEMM micro-kernels: an AVX2 + FMA one and a portable fallback.
+//! The 6 x 16 GEMM micro-kernels: an AVX2 + FMA one and a portable fallback, and AVX2 kernels
+//! for short tiles of 1 to 4 rows.
 //!
 //! A kernel computes one tile `C[r][0..16] (+)= sum_p A_r[p] * B[p][0..16]` for six rows `r`,
 //! where each row of A is read from its own pointer (rows of the zero-copy im2col view), and B is
 //! a pre-packed panel of 16 columns (`B[p][j]` at `b[16 p + j]`).
+//!
+//! A batch-1 U-Net forward has 4 or 8 positions a layer at its deepest levels, so most of its
+//! tiles are short: the 6-row kernel would spend a third of its FMAs on repeated rows there.
+//! The short kernels compute each row with the same FMAs in the same order, so their rows are
+//! bit-identical to the 6-row kernel's.
 
 /// Rows of one micro-tile (positions).
 pub(crate) const MR: usize = 6;
@@ -31,6 +37,26 @@ pub(crate) fn select() -> KernelFn {
         }
     }
     portable
+}
+
+/// The kernel for a tile of `rows` rows (1 to 6): an AVX2 short-tile kernel that reads and
+/// writes only rows `0..rows` for 1 to 4 rows where the CPU has AVX2 and FMA, else the 6-row
+/// kernel of [`select`] (which also writes rows past `rows`: pass scratch rows there).
+pub(crate) fn select_rows(rows: usize) -> KernelFn {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            match rows {
+                1 => return avx2::short::<1>,
+                2 => return avx2::short::<2>,
+                3 => return avx2::short::<3>,
+                4 => return avx2::short::<4>,
+                _ => {}
+            }
+        }
+    }
+    select()
 }
 
 /// Portable kernel (any CPU); LLVM vectorises the 16-wide inner loops.
@@ -177,6 +203,54 @@ mod avx2 {
             _mm256_storeu_ps(c[4].add(8), c41);
             _mm256_storeu_ps(c[5], c50);
             _mm256_storeu_ps(c[5].add(8), c51);
+        }
+    }
+
+    /// AVX2 + FMA kernel for a tile of `R` rows (`R` ≤ 4): rows `0..R` of `a` and `c` only,
+    /// each row's FMAs as in [`kernel`] (the same results, bit for bit).
+    ///
+    /// # Safety
+    /// As [`kernel`], for the first `R` rows.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn short<const R: usize>(
+        kc: usize,
+        a: &[*const f32; MR],
+        b: *const f32,
+        c: &[*mut f32; MR],
+        init: Init,
+    ) {
+        // SAFETY: extents as documented; unaligned loads/stores throughout.
+        unsafe {
+            let mut lo = [_mm256_setzero_ps(); R];
+            let mut hi = [_mm256_setzero_ps(); R];
+            match init {
+                Init::Bias(p) => {
+                    let (b0, b1) = (_mm256_loadu_ps(p), _mm256_loadu_ps(p.add(8)));
+                    lo = [b0; R];
+                    hi = [b1; R];
+                }
+                Init::Accumulate => {
+                    for r in 0..R {
+                        lo[r] = _mm256_loadu_ps(c[r]);
+                        hi[r] = _mm256_loadu_ps(c[r].add(8));
+                    }
+                }
+            }
+            let mut bp = b;
+            for p in 0..kc {
+                let b0 = _mm256_loadu_ps(bp);
+                let b1 = _mm256_loadu_ps(bp.add(8));
+                bp = bp.add(NR);
+                for r in 0..R {
+                    let x = _mm256_broadcast_ss(&*a[r].add(p));
+                    lo[r] = _mm256_fmadd_ps(x, b0, lo[r]);
+                    hi[r] = _mm256_fmadd_ps(x, b1, hi[r]);
+                }
+            }
+            for r in 0..R {
+                _mm256_storeu_ps(c[r], lo[r]);
+                _mm256_storeu_ps(c[r].add(8), hi[r]);
+            }
         }
     }
 

@@ -272,6 +272,8 @@ impl PackedLinear {
     ) {
         let m = a_offs.len();
         let kern = kernel::select();
+        // Short tiles (the last of a block, or all of a batch-1 layer at T = 4) by row count.
+        let short: [_; MR] = std::array::from_fn(|i| kernel::select_rows(i + 1));
         let ap = a.as_ptr();
         let cp = out.0;
         let mut scratch = [[0.0f32; NR]; MR];
@@ -309,7 +311,7 @@ impl PackedLinear {
                                 let sp = scratch.as_mut_ptr();
                                 let srow = |r: usize| (*sp.add(r)).as_mut_ptr();
                                 let out = [srow(0), srow(1), srow(2), srow(3), srow(4), srow(5)];
-                                kern(kc, &rows, b, &out, init);
+                                short[mr - 1](kc, &rows, b, &out, init);
                                 for (r, s) in scratch.iter().enumerate().take(mr) {
                                     let dst = cp.add(c_offs[ir + r] + jp * NR);
                                     std::ptr::copy_nonoverlapping(s.as_ptr(), dst, nr);

@@ -15,6 +15,59 @@ fn naive(m: usize, k: usize, n: usize, a: &[f32], w: &[f32], b: &[f32]) -> Vec<f
     c
 }
 
+/// Each short-tile kernel's rows equal the 6-row kernel's bit for bit (both inits), and it
+/// leaves the rows past its own untouched; odd K (not a multiple of any unroll) included.
+#[test]
+fn short_tile_kernels_equal_the_six_row_kernel_bit_for_bit() {
+    use super::super::kernel::{Init, MR, NR, select, select_rows};
+    let kc = 301;
+    let a: Vec<Vec<f32>> = (0..MR)
+        .map(|r| {
+            (0..kc)
+                .map(|p| ((p * 7 + r * 3) % 17) as f32 / 7.0 - 1.1)
+                .collect()
+        })
+        .collect();
+    let b: Vec<f32> = (0..kc * NR)
+        .map(|i| ((i * 5 % 23) as f32 - 11.0) / 9.3)
+        .collect();
+    let bias: Vec<f32> = (0..NR).map(|j| j as f32 * 0.37 - 2.0).collect();
+    let rows: [*const f32; MR] = std::array::from_fn(|r| a[r].as_ptr());
+    #[cfg(target_arch = "x86_64")]
+    let short_kernels =
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let short_kernels = false;
+    for accumulate in [false, true] {
+        let start: Vec<[f32; NR]> = (0..MR)
+            .map(|r| std::array::from_fn(|j| (r * NR + j) as f32 * 0.01))
+            .collect();
+        let run = |kern: unsafe fn(usize, &[*const f32; MR], *const f32, &[*mut f32; MR], Init)| {
+            let mut c = start.clone();
+            let out: [*mut f32; MR] = std::array::from_fn(|r| c[r].as_mut_ptr());
+            let init = if accumulate {
+                Init::Accumulate
+            } else {
+                Init::Bias(bias.as_ptr())
+            };
+            // SAFETY: every pointer covers kc (A), 16 kc (B) or 16 (C, bias) floats.
+            unsafe { kern(kc, &rows, b.as_ptr(), &out, init) };
+            c
+        };
+        let full = run(select());
+        for mr in 1..=MR {
+            let got = run(select_rows(mr));
+            for r in 0..mr {
+                let (x, y) = (got[r].map(f32::to_bits), full[r].map(f32::to_bits));
+                assert_eq!(x, y, "rows {mr}, row {r}, accumulate {accumulate}");
+            }
+            if mr <= 4 && short_kernels {
+                assert_eq!(&got[mr..], &start[mr..], "rows {mr} wrote past its rows");
+            }
+        }
+    }
+}
+
 #[test]
 fn matches_naive_on_ragged_shapes() {
     for &(m, k, n) in &[
@@ -22,6 +75,8 @@ fn matches_naive_on_ragged_shapes() {
         (7, 300, 33),
         (13, 257, 16),
         (6, 512, 2),
+        (4, 640, 48),
+        (2, 90, 16),
         (200, 40, 70),
     ] {
         let a: Vec<f32> = (0..m * k)
