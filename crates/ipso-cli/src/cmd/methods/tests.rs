@@ -172,8 +172,10 @@ fn every_preset_resolves_for_its_task_and_is_its_shipped_file() {
     .unwrap();
     let c = &rt.ipso.cem;
     assert_eq!((c.population, c.elites, c.iterations), (32, 8, 3));
+    assert_eq!(rt.ipso.proposals, 16);
     let mut same = rt.clone();
     same.ipso.cem = MethodSettings::maze().ipso.cem;
+    same.ipso.proposals = MethodSettings::maze().ipso.proposals;
     assert_eq!(same, MethodSettings::maze());
     let rt = MethodArgs {
         methods: Some("pusht_realtime".into()),
@@ -183,8 +185,10 @@ fn every_preset_resolves_for_its_task_and_is_its_shipped_file() {
     .unwrap();
     let c = &rt.ipso.cem;
     assert_eq!((c.population, c.elites, c.iterations), (64, 32, 3));
+    assert_eq!(rt.ipso.policy_samples, 1);
     let mut same = rt.clone();
     same.ipso.cem = MethodSettings::pusht().ipso.cem;
+    same.ipso.policy_samples = MethodSettings::pusht().ipso.policy_samples;
     assert_eq!(same, MethodSettings::pusht());
     // The paper-literal objective: C_π + G, no margin term, for both tasks.
     for task in [Task::Maze, Task::PushT] {
