@@ -1,5 +1,5 @@
-//! The 6 x 16 GEMM micro-kernels: an AVX2 + FMA one and a portable fallback, and AVX2 kernels
-//! for short tiles of 1 to 4 rows.
+//! The GEMM micro-kernels: one AVX2 + FMA kernel for tiles of 1 to 6 rows × 16 columns
+//! (`avx2::tile::<R>`) and a portable 6-row fallback.
 //!
 //! A kernel computes one tile `C[r][0..16] (+)= sum_p A_r[p] * B[p][0..16]` for six rows `r`,
 //! where each row of A is read from its own pointer (rows of the zero-copy im2col view), and B is
@@ -7,8 +7,8 @@
 //!
 //! A batch-1 U-Net forward has 4 or 8 positions a layer at its deepest levels, so most of its
 //! tiles are short: the 6-row kernel would spend a third of its FMAs on repeated rows there.
-//! The short kernels compute each row with the same FMAs in the same order, so their rows are
-//! bit-identical to the 6-row kernel's.
+//! A short tile runs the same kernel at its own row count: each row gets the same FMAs in the
+//! same order, so its rows are bit-identical to a 6-row tile's.
 
 /// Rows of one micro-tile (positions).
 pub(crate) const MR: usize = 6;
@@ -33,7 +33,7 @@ pub(crate) fn select() -> KernelFn {
     {
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
-            return avx2::kernel;
+            return avx2::tile::<MR>;
         }
     }
     portable
@@ -48,10 +48,10 @@ pub(crate) fn select_rows(rows: usize) -> KernelFn {
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             match rows {
-                1 => return avx2::short::<1>,
-                2 => return avx2::short::<2>,
-                3 => return avx2::short::<3>,
-                4 => return avx2::short::<4>,
+                1 => return avx2::tile::<1>,
+                2 => return avx2::tile::<2>,
+                3 => return avx2::tile::<3>,
+                4 => return avx2::tile::<4>,
                 _ => {}
             }
         }
@@ -128,91 +128,15 @@ mod avx2 {
     use super::{Init, MR, NR};
     use std::arch::x86_64::*;
 
-    /// AVX2 + FMA kernel: 12 ymm accumulators, two B loads and six broadcasts per step.
+    /// AVX2 + FMA kernel for a tile of `R` rows (`R` ≤ 6): rows `0..R` of `a` and `c` only,
+    /// two B loads and `R` broadcasts per step into `2 R` ymm accumulators; a row's FMAs do
+    /// not depend on `R`, so a short tile's rows equal a full tile's bit for bit.
     ///
     /// # Safety
-    /// As [`super::portable`], and the CPU must support AVX2 and FMA ([`super::select`] checks).
+    /// As [`super::portable`], for the first `R` rows, and the CPU must support AVX2 and FMA
+    /// ([`super::select`] checks).
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn kernel(
-        kc: usize,
-        a: &[*const f32; MR],
-        b: *const f32,
-        c: &[*mut f32; MR],
-        init: Init,
-    ) {
-        // SAFETY: extents as documented; unaligned loads/stores throughout.
-        unsafe {
-            let (mut c00, mut c01, mut c10, mut c11, mut c20, mut c21);
-            let (mut c30, mut c31, mut c40, mut c41, mut c50, mut c51);
-            match init {
-                Init::Bias(p) => {
-                    let b0 = _mm256_loadu_ps(p);
-                    let b1 = _mm256_loadu_ps(p.add(8));
-                    (c00, c01, c10, c11, c20, c21) = (b0, b1, b0, b1, b0, b1);
-                    (c30, c31, c40, c41, c50, c51) = (b0, b1, b0, b1, b0, b1);
-                }
-                Init::Accumulate => {
-                    c00 = _mm256_loadu_ps(c[0]);
-                    c01 = _mm256_loadu_ps(c[0].add(8));
-                    c10 = _mm256_loadu_ps(c[1]);
-                    c11 = _mm256_loadu_ps(c[1].add(8));
-                    c20 = _mm256_loadu_ps(c[2]);
-                    c21 = _mm256_loadu_ps(c[2].add(8));
-                    c30 = _mm256_loadu_ps(c[3]);
-                    c31 = _mm256_loadu_ps(c[3].add(8));
-                    c40 = _mm256_loadu_ps(c[4]);
-                    c41 = _mm256_loadu_ps(c[4].add(8));
-                    c50 = _mm256_loadu_ps(c[5]);
-                    c51 = _mm256_loadu_ps(c[5].add(8));
-                }
-            }
-            let [a0, a1, a2, a3, a4, a5] = *a;
-            let mut bp = b;
-            for p in 0..kc {
-                let b0 = _mm256_loadu_ps(bp);
-                let b1 = _mm256_loadu_ps(bp.add(8));
-                bp = bp.add(NR);
-                let x = _mm256_broadcast_ss(&*a0.add(p));
-                c00 = _mm256_fmadd_ps(x, b0, c00);
-                c01 = _mm256_fmadd_ps(x, b1, c01);
-                let x = _mm256_broadcast_ss(&*a1.add(p));
-                c10 = _mm256_fmadd_ps(x, b0, c10);
-                c11 = _mm256_fmadd_ps(x, b1, c11);
-                let x = _mm256_broadcast_ss(&*a2.add(p));
-                c20 = _mm256_fmadd_ps(x, b0, c20);
-                c21 = _mm256_fmadd_ps(x, b1, c21);
-                let x = _mm256_broadcast_ss(&*a3.add(p));
-                c30 = _mm256_fmadd_ps(x, b0, c30);
-                c31 = _mm256_fmadd_ps(x, b1, c31);
-                let x = _mm256_broadcast_ss(&*a4.add(p));
-                c40 = _mm256_fmadd_ps(x, b0, c40);
-                c41 = _mm256_fmadd_ps(x, b1, c41);
-                let x = _mm256_broadcast_ss(&*a5.add(p));
-                c50 = _mm256_fmadd_ps(x, b0, c50);
-                c51 = _mm256_fmadd_ps(x, b1, c51);
-            }
-            _mm256_storeu_ps(c[0], c00);
-            _mm256_storeu_ps(c[0].add(8), c01);
-            _mm256_storeu_ps(c[1], c10);
-            _mm256_storeu_ps(c[1].add(8), c11);
-            _mm256_storeu_ps(c[2], c20);
-            _mm256_storeu_ps(c[2].add(8), c21);
-            _mm256_storeu_ps(c[3], c30);
-            _mm256_storeu_ps(c[3].add(8), c31);
-            _mm256_storeu_ps(c[4], c40);
-            _mm256_storeu_ps(c[4].add(8), c41);
-            _mm256_storeu_ps(c[5], c50);
-            _mm256_storeu_ps(c[5].add(8), c51);
-        }
-    }
-
-    /// AVX2 + FMA kernel for a tile of `R` rows (`R` ≤ 4): rows `0..R` of `a` and `c` only,
-    /// each row's FMAs as in [`kernel`] (the same results, bit for bit).
-    ///
-    /// # Safety
-    /// As [`kernel`], for the first `R` rows.
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn short<const R: usize>(
+    pub(super) unsafe fn tile<const R: usize>(
         kc: usize,
         a: &[*const f32; MR],
         b: *const f32,
