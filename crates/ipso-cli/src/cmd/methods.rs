@@ -97,7 +97,9 @@ impl MethodSettings {
         }
     }
 
-    /// PushT's defaults: pixel margins and proposal speeds typical of the demonstrations.
+    /// PushT's defaults: pixel margins and proposal speeds typical of the demonstrations;
+    /// Guided's step size and guided fraction are the best of its sweep on the tuning seeds
+    /// (docs/sweeps/guided_pusht.md, guided_pusht_large_steps.md).
     pub fn pusht() -> Self {
         Self {
             margin: 10.0,
@@ -106,7 +108,8 @@ impl MethodSettings {
             ipso: IpsoConfig::pusht(),
             guided: GuidedConfig {
                 margin: 10.0,
-                step_size: 1.0,
+                step_size: 10.0,
+                guided_fraction: 0.5,
                 ..GuidedConfig::default()
             },
         }

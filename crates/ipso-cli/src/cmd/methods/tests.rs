@@ -215,11 +215,11 @@ fn every_preset_resolves_for_its_task_and_is_its_shipped_file() {
 }
 
 #[test]
-fn guided_defaults_are_the_swept_best_on_the_maze_and_unchanged_on_pusht() {
+fn guided_defaults_are_the_swept_best_on_both_tasks() {
     let maze = MethodSettings::maze().guided;
     assert_eq!((maze.step_size, maze.guided_fraction), (0.2, 0.5));
     let pusht = MethodSettings::pusht().guided;
-    assert_eq!((pusht.step_size, pusht.guided_fraction), (1.0, 0.25));
+    assert_eq!((pusht.step_size, pusht.guided_fraction), (10.0, 0.5));
     assert_eq!((maze.grad_steps, maze.final_rounds), (5, 2));
 }
 
