@@ -218,7 +218,7 @@ pub fn evaluate(a: &EvalMazeArgs) -> Result<serde_json::Value> {
     "policy": a.policy.display().to_string(),
     "policy_fnv1a": policy_fingerprint(&a.policy)?,
     "reference_unet": a.reference_unet,
-    "settings": settings,
+    "settings": settings.record_for(&a.method),
     });
     if let Some(shard) = a.shard {
         identity["shard"] = json!(shard.label());

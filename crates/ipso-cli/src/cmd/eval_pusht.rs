@@ -262,7 +262,7 @@ pub fn evaluate(a: &EvalPushTArgs) -> Result<serde_json::Value> {
         "policy_noise_scale": policy.meta.schedule.noise_scale,
         "check_models": a.check_models,
         "check_models_weights_fnv1a": checker_files,
-        "settings": settings,
+        "settings": settings.record_for(&a.method),
     });
     if let Some(shard) = a.shard {
         identity["shard"] = json!(shard.label());

@@ -123,6 +123,19 @@ impl MethodSettings {
         }
     }
 
+    /// The settings a run of `method` records in its `methods.json`: all of them, except
+    /// Guided's for the other methods (only the Guided controller reads them), so a change of
+    /// Guided's settings leaves the other methods' runs resumable.
+    pub fn record_for(&self, method: &str) -> serde_json::Value {
+        let mut v = serde_json::to_value(self).expect("method settings serialise");
+        if method != "guided"
+            && let Some(map) = v.as_object_mut()
+        {
+            map.remove("guided");
+        }
+        v
+    }
+
     /// What these settings use beyond the paper's method, by setting name (empty: none).
     pub fn extensions(&self) -> Vec<&'static str> {
         let mut on = self.ipso.extensions.names();

@@ -254,3 +254,22 @@ fn every_fuzz_seed_of_the_methods_target_resolves() {
     }
     assert!(n >= 7, "{n} seeds");
 }
+
+#[test]
+fn a_run_records_guideds_settings_only_for_guided() {
+    let a = MethodSettings::pusht();
+    let mut b = a.clone();
+    b.guided.step_size = 3.0;
+    for method in ["policy", "planner", "ipso", "phr"] {
+        let rec = a.record_for(method);
+        assert!(rec.get("guided").is_none(), "{method}: {rec}");
+        assert_eq!(rec["ipso"]["cem"]["population"], 256);
+        assert_eq!(rec, b.record_for(method), "{method}");
+    }
+    assert_eq!(a.record_for("guided")["guided"]["step_size"], 10.0);
+    assert_ne!(a.record_for("guided"), b.record_for("guided"));
+    // Every other setting still counts.
+    let mut c = a.clone();
+    c.phr_samples = 32;
+    assert_ne!(a.record_for("ipso"), c.record_for("ipso"));
+}
