@@ -9,6 +9,7 @@
 //! `cargo run --release -p ipso-steer --example cpi_pusht -- [POLICY_DIR] [STATES] [DRAWS]`
 
 use ipso_dynamics::pusht::agent_of;
+use ipso_envs::pusht::{Obstacle, PushTParams};
 use ipso_policy::DiffusionPolicy;
 use ipso_steer::alignment::{AlignmentConfig, alignment_cost};
 use ipso_steer::cost::{ProposalSpec, radial_targets};
@@ -16,9 +17,6 @@ use ipso_steer::ipso::IpsoConfig;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::cmp::Ordering;
-
-/// The agent's radius in the reference PushT, px.
-const AGENT_RADIUS: f64 = 15.0;
 
 /// Pairs won (score of `low` below `high`, ties half) and pairs compared.
 fn pairs_below(low: &[f64], high: &[f64]) -> (f64, f64) {
@@ -56,6 +54,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         noise_std: ipso.noise_std,
         from,
     };
+    let agent_radius = PushTParams::default().agent_radius;
     let levels = [0.001, 0.01, 0.05, 0.1, 0.2, 0.5];
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     // Per level: (draws below proposals: won, compared), (clear below hitting: won, compared).
@@ -64,15 +63,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for s in states {
         let obs: Vec<f32> = serde_json::from_value(s["obs_history"].clone())?;
         let plan_state: Vec<f64> = serde_json::from_value(s["plan_state"].clone())?;
-        let discs: Vec<([f64; 2], f64)> = s["obstacles"]
-            .as_array()
-            .ok_or("a state without obstacles")?
-            .iter()
-            .map(|o| {
-                let c: [f64; 2] = serde_json::from_value(o["center"].clone())?;
-                Ok((c, o["radius"].as_f64().unwrap_or(0.0)))
-            })
-            .collect::<Result<_, serde_json::Error>>()?;
+        let discs: Vec<Obstacle> = serde_json::from_value(s["obstacles"].clone())?;
         let cond = p.normalize_obs(&obs)?;
         let mut drawn = p.sample_from_condition(&cond, draws, &mut rng);
         let proposals = radial_targets(agent_of(&plan_state).0, &spec, h, &mut rng);
@@ -80,9 +71,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .iter()
             .map(|q| {
                 q.chunks_exact(2).skip(from).any(|t| {
-                    discs.iter().any(|(c, r)| {
-                        (t[0] as f64 - c[0]).hypot(t[1] as f64 - c[1]) < r + AGENT_RADIUS
-                    })
+                    let target = [t[0] as f64, t[1] as f64];
+                    discs
+                        .iter()
+                        .any(|o| o.signed_distance(target) < agent_radius)
                 })
             })
             .collect();
