@@ -1,5 +1,6 @@
-//! The shipped PushT keypoint policy pushes the T towards its goal: on the first reference
-//! reset seeds its best coverage rises far above where the block started.
+//! The shipped PushT policies push the T towards its goal: on the first reference reset seeds
+//! the best coverage of every trial rises far above where the block started, for the keypoint
+//! policy and for the image policy, which sees only the agent and the rendered 96 × 96 frame.
 
 use ipso_envs::pusht::coverage::coverage;
 use ipso_envs::pusht::{PushT, PushTParams};
@@ -10,15 +11,17 @@ use ipso_policy::DiffusionPolicy;
 use ipso_steer::controller::PolicyController;
 use std::sync::Arc;
 
-#[test]
-fn shipped_pusht_policy_raises_coverage_from_reference_resets() {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/pusht");
-    let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(dir)).expect("models/pusht"));
-    assert_eq!(policy.meta.obs_dim, 20, "keypoint observations");
-    let mut env = PushT::new(PushTParams::default());
+/// Runs the shipped policy `name` (under models/) on the first 3 reference resets, checks each
+/// trial's best coverage beats its start by 0.3 and returns the input it read and the mean best.
+fn first_reference_trials(name: &str) -> (PolicyInput, f64) {
+    let dir = format!("{}/../../models/{name}", env!("CARGO_MANIFEST_DIR"));
+    let policy = Arc::new(DiffusionPolicy::load(std::path::Path::new(&dir)).expect(name));
+    let params = PushTParams::default();
+    let input = PolicyInput::for_policy(&policy, &params).unwrap();
+    let mut env = PushT::new(params);
     let opts = PushTRunOptions {
         obs_steps: policy.meta.obs_steps,
-        input: PolicyInput::Keypoints,
+        input,
         seed: 0,
         keep_scenes: false,
     };
@@ -29,17 +32,30 @@ fn shipped_pusht_policy_raises_coverage_from_reference_resets() {
         let mut ctrl = PolicyController::new(policy.clone());
         let (rec, _) = run_pusht_trial(&mut env, &trial, &mut ctrl, &opts).unwrap();
         println!(
-            "seed {}: coverage {start:.3} -> best {:.3} ({} steps)",
+            "{name}, seed {}: coverage {start:.3} -> best {:.3} ({} steps)",
             trial.env_seed, rec.max_coverage, rec.steps
         );
         assert!(
             rec.max_coverage > start + 0.3,
-            "seed {}: {start} -> {}",
+            "{name}, seed {}: {start} -> {}",
             trial.env_seed,
             rec.max_coverage
         );
         best.push(rec.max_coverage);
     }
-    let mean = best.iter().sum::<f64>() / best.len() as f64;
+    (input, best.iter().sum::<f64>() / best.len() as f64)
+}
+
+#[test]
+fn shipped_pusht_policy_raises_coverage_from_reference_resets() {
+    let (input, mean) = first_reference_trials("pusht");
+    assert_eq!(input, PolicyInput::Keypoints);
     assert!(mean >= 0.8, "mean best coverage {mean}");
+}
+
+#[test]
+fn shipped_image_policy_raises_coverage_from_rendered_frames() {
+    let (input, mean) = first_reference_trials("pusht_image");
+    assert_eq!(input, PolicyInput::Pixels { size: 96 });
+    assert!(mean >= 0.7, "mean best coverage {mean}");
 }
