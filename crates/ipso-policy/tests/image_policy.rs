@@ -236,3 +236,86 @@ fn image_runs_need_frames_of_the_right_size() {
         .to_string();
     assert!(e.contains("frame bytes"), "{e}");
 }
+
+/// Largest |a - b| over two equally long slices.
+fn worst(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max)
+}
+
+#[test]
+fn a_warm_start_carries_the_encoder_and_its_normalisation_unless_told() {
+    let (eps, frames) = data();
+    let mut first =
+        Trainer::new_image(tiny_config(6), &eps, &frames, HWC, serde_json::json!({})).unwrap();
+    for _ in 0..6 {
+        first.train_step().unwrap();
+    }
+    let dir = scratch("warm-first");
+    first.ema_policy().unwrap().save(&dir).unwrap();
+    let saved = DiffusionPolicy::load(&dir).unwrap();
+    let states = [5.0f32, 6.0, 5.5, 6.5];
+    let images = frames_chw(&frames, &[0, 1]);
+    let want = saved.condition_with_images(&states, &images).unwrap();
+
+    // Darker frames fit another normalisation: a warm start keeps the saved one.
+    let dark: Vec<u8> = frames.iter().map(|v| v / 2).collect();
+    let mut cfg = tiny_config(6);
+    cfg.seed = 9;
+    let fresh = Trainer::new_image(cfg.clone(), &eps, &dark, HWC, serde_json::json!({})).unwrap();
+    let fresh = fresh.ema_policy().unwrap();
+    cfg.init_from = Some(dir.display().to_string());
+    let warm = Trainer::new_image(cfg.clone(), &eps, &dark, HWC, serde_json::json!({})).unwrap();
+    let warm = warm.ema_policy().unwrap();
+    assert_eq!(warm.image_obs(), saved.image_obs());
+    assert_ne!(
+        fresh.image_obs(),
+        saved.image_obs(),
+        "the dark frames' norm must differ"
+    );
+    let got = warm.condition_with_images(&states, &images).unwrap();
+    let e = worst(&got, &want);
+    assert!(e <= 1e-6, "warm-started condition differs by {e}");
+    let fresh_cond = fresh.condition_with_images(&states, &images).unwrap();
+    assert!(
+        worst(&fresh_cond, &want) > 1e-3,
+        "a fresh encoder must differ"
+    );
+
+    // init_encoder = false: the saved U-Net with the fresh (seeded) encoder and norm.
+    cfg.init_encoder = false;
+    let unet_only = Trainer::new_image(cfg.clone(), &eps, &dark, HWC, serde_json::json!({}))
+        .unwrap()
+        .ema_policy()
+        .unwrap();
+    assert_eq!(unet_only.image_obs(), fresh.image_obs());
+    let cond = unet_only.condition_with_images(&states, &images).unwrap();
+    assert_eq!(cond, fresh_cond);
+    let x = vec![0.1f32; 8 * 2];
+    let c = &cond[..saved.cond_dim()];
+    let e = worst(
+        &unet_only.predict_noise(&x, &[5.0], c),
+        &saved.predict_noise(&x, &[5.0], c),
+    );
+    assert!(
+        e <= 1e-6,
+        "the U-Net-only warm start's U-Net differs by {e}"
+    );
+
+    // A stray init_encoder = false, or an encoder of other sizes, is refused by name.
+    let mut stray = tiny_config(6);
+    stray.init_encoder = false;
+    let mut other = tiny_config(6);
+    other.init_from = cfg.init_from.clone();
+    other.image.as_mut().unwrap().widths = [16, 16, 16, 32];
+    for (bad, name) in [(stray, "init_encoder"), (other, "image encoder")] {
+        let Err(e) = Trainer::new_image(bad, &eps, &frames, HWC, serde_json::json!({})) else {
+            panic!("{name}: a bad warm start is refused");
+        };
+        assert!(e.to_string().contains(name), "{e}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

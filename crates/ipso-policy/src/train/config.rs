@@ -117,6 +117,11 @@ pub struct TrainConfig {
     /// (a warm start: the schedule, optimiser state and EMA begin anew). Relative paths are
     /// taken from the working directory.
     pub init_from: Option<String>,
+    /// With `init_from` on an image run: also start the image encoder and its frame
+    /// normalisation from that policy (default). `false` warm-starts the U-Net alone and
+    /// begins the encoder from its seeded random initialisation. Not written when true.
+    #[serde(skip_serializing_if = "is_true")]
+    pub init_encoder: bool,
     /// Standard deviation of Gaussian noise added to every training observation value, in
     /// the observation's own units (pixels for PushT), before normalisation (0: off, the
     /// reference). Validation windows stay clean. Not written when 0.
@@ -131,6 +136,11 @@ pub struct TrainConfig {
 /// Serde helper: leave a zero count out of the written config.
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+/// Serde helper: leave a flag at its default (on) out of the written config.
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// Serde helper: leave a zero amount out of the written config.
@@ -159,6 +169,7 @@ impl Default for TrainConfig {
             snapshot_every: 0,
             backend: BACKEND_FAST.into(),
             init_from: None,
+            init_encoder: true,
             obs_noise: 0.0,
             image: None,
         }
@@ -233,6 +244,11 @@ impl TrainConfig {
                 "backend must be \"{BACKEND_FAST}\" or \"{BACKEND_BURN}\", got {:?}",
                 self.backend
             ));
+        }
+        if !self.init_encoder && (self.init_from.is_none() || self.image.is_none()) {
+            return Err(
+                "init_encoder = false only means something for an image run with init_from".into(),
+            );
         }
         if !(self.obs_noise >= 0.0 && self.obs_noise.is_finite()) {
             return Err(format!(

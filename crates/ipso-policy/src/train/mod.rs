@@ -14,4 +14,3 @@ pub use optimizer::{OptimConfig, OptimState};
 pub use params::{param_shapes, param_values, set_params, update_params};
 pub use run::{RunOptions, TrainReport, checkpoint_dir, policy_dir, run_training, snapshot_dir};
 pub use trainer::Trainer;
-pub use warm_start::warm_start_params;

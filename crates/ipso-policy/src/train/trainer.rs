@@ -142,19 +142,27 @@ impl<'a> Trainer<'a> {
         meta.validate_with(image.as_ref().map(|i| &i.0))?;
         let device = Device::flex().autodiff();
         let mut model = reset_parameters(ConditionalUnet1d::new(&unet_cfg, &device), cfg.seed);
+        let mut warm_encoder = None;
         if let Some(dir) = &cfg.init_from {
-            let values = super::warm_start::warm_start_params(Path::new(dir), &meta)?;
-            model = set_params(model, &values);
+            let want = image.as_ref().filter(|_| cfg.init_encoder).map(|i| &i.0);
+            let warm = super::warm_start::warm_start(Path::new(dir), &meta, want)?;
+            model = set_params(model, &warm.unet);
+            warm_encoder = warm.encoder;
         }
         let mut params = param_values(&model);
         let n_unet = params.len();
         let image = match image {
             None => None,
-            Some((obs, frames)) => {
-                let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0e4c_0de5);
-                let enc = RgbEncoder::random(&obs.encoder, &mut rng)?;
-                let values = enc.values();
-                params.extend_from_slice(&values[..values.len() - 1]);
+            Some((mut obs, frames)) => {
+                if let Some((saved, values)) = warm_encoder {
+                    obs.norm = saved.norm;
+                    params.extend(values);
+                } else {
+                    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0e4c_0de5);
+                    let enc = RgbEncoder::random(&obs.encoder, &mut rng)?;
+                    let values = enc.values();
+                    params.extend_from_slice(&values[..values.len() - 1]);
+                }
                 Some(ImageTrain {
                     obs,
                     frames,

@@ -1,13 +1,28 @@
 //! Warm start: begin a new training run (its own schedule, fresh optimiser state) from the
 //! weights of a finished policy — e.g. to train a shipped policy longer with a new learning
-//! rate cycle. The policy must have the run's network, condition and normalisers.
+//! rate cycle. The policy must have the run's network, condition and normalisers; an image
+//! run also takes the policy's encoder and frame normalisation unless `init_encoder = false`.
 
 use crate::error::{PolicyError, Result};
+use crate::image::ImageObs;
 use crate::policy::{DiffusionPolicy, PolicyMeta};
 use std::path::Path;
 
-/// The weights (burn visit order) of the policy in `dir`, after checking it fits `meta`.
-pub fn warm_start_params(dir: &Path, meta: &PolicyMeta) -> Result<Vec<Vec<f32>>> {
+/// What a warm start begins from.
+pub(super) struct WarmStart {
+    /// The U-Net's weights (burn visit order).
+    pub(super) unet: Vec<Vec<f32>>,
+    /// An image policy's frame settings and encoder tensors (the trained ones: no buffers).
+    pub(super) encoder: Option<(ImageObs, Vec<Vec<f32>>)>,
+}
+
+/// The weights of the policy in `dir`, after checking it fits `meta` (and, when `image` is
+/// given, that it has an encoder of those sizes, whose tensors come along).
+pub(super) fn warm_start(
+    dir: &Path,
+    meta: &PolicyMeta,
+    image: Option<&ImageObs>,
+) -> Result<WarmStart> {
     let p = DiffusionPolicy::load(dir).map_err(|e| {
         PolicyError::Config(format!("init_from {}: cannot load it: {e}", dir.display()))
     })?;
@@ -31,5 +46,25 @@ pub fn warm_start_params(dir: &Path, meta: &PolicyMeta) -> Result<Vec<Vec<f32>>>
     {
         return Err(mismatch("normaliser (was it trained on other data?)"));
     }
-    Ok(super::params::param_values(&p.unet))
+    let encoder = match image {
+        None => None,
+        Some(want) => {
+            let (Some(obs), Some(enc)) = (p.image_obs(), p.encoder()) else {
+                return Err(PolicyError::Config(format!(
+                    "init_from {}: it has no image encoder to start this image run's from \
+                     (set init_encoder = false to warm-start the U-Net alone)",
+                    dir.display()
+                )));
+            };
+            if obs.encoder != want.encoder {
+                return Err(mismatch("image encoder (sizes)"));
+            }
+            let values = enc.values();
+            Some((obs.clone(), values[..values.len() - 1].to_vec()))
+        }
+    };
+    Ok(WarmStart {
+        unet: super::params::param_values(&p.unet),
+        encoder,
+    })
 }
