@@ -3,7 +3,10 @@
 //! loss falls, its save/load round trip (weights under LeRobot's encoder names), the
 //! resumable checkpoint, and clear errors for frames of the wrong size.
 
+mod common;
+
 use burn::tensor::Device;
+use common::max_err;
 use ipso_data::episodes::Episodes;
 use ipso_policy::DiffusionPolicy;
 use ipso_policy::config::UnetConfig;
@@ -237,15 +240,6 @@ fn image_runs_need_frames_of_the_right_size() {
     assert!(e.contains("frame bytes"), "{e}");
 }
 
-/// Largest |a - b| over two equally long slices.
-fn worst(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0f32, f32::max)
-}
-
 #[test]
 fn a_warm_start_carries_the_encoder_and_its_normalisation_unless_told() {
     let (eps, frames) = data();
@@ -277,11 +271,11 @@ fn a_warm_start_carries_the_encoder_and_its_normalisation_unless_told() {
         "the dark frames' norm must differ"
     );
     let got = warm.condition_with_images(&states, &images).unwrap();
-    let e = worst(&got, &want);
+    let e = max_err(&got, &want);
     assert!(e <= 1e-6, "warm-started condition differs by {e}");
     let fresh_cond = fresh.condition_with_images(&states, &images).unwrap();
     assert!(
-        worst(&fresh_cond, &want) > 1e-3,
+        max_err(&fresh_cond, &want) > 1e-3,
         "a fresh encoder must differ"
     );
 
@@ -296,7 +290,7 @@ fn a_warm_start_carries_the_encoder_and_its_normalisation_unless_told() {
     assert_eq!(cond, fresh_cond);
     let x = vec![0.1f32; 8 * 2];
     let c = &cond[..saved.cond_dim()];
-    let e = worst(
+    let e = max_err(
         &unet_only.predict_noise(&x, &[5.0], c),
         &saved.predict_noise(&x, &[5.0], c),
     );

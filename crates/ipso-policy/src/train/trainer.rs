@@ -160,8 +160,7 @@ impl<'a> Trainer<'a> {
                 } else {
                     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0e4c_0de5);
                     let enc = RgbEncoder::random(&obs.encoder, &mut rng)?;
-                    let values = enc.values();
-                    params.extend_from_slice(&values[..values.len() - 1]);
+                    params.extend_from_slice(enc.trained_values());
                 }
                 Some(ImageTrain {
                     obs,

@@ -59,8 +59,7 @@ pub(super) fn warm_start(
             if obs.encoder != want.encoder {
                 return Err(mismatch("image encoder (sizes)"));
             }
-            let values = enc.values();
-            Some((obs.clone(), values[..values.len() - 1].to_vec()))
+            Some((obs.clone(), enc.trained_values().to_vec()))
         }
     };
     Ok(WarmStart {

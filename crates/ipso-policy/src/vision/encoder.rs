@@ -52,6 +52,11 @@ impl RgbEncoder {
         &self.values
     }
 
+    /// The trained tensors: [`Self::values`] without the trailing `pos_grid` buffer.
+    pub fn trained_values(&self) -> &[Vec<f32>] {
+        &self.values[..self.values.len() - 1]
+    }
+
     /// Every tensor with its full name (`prefix` + spec name), e.g. for a LeRobot export with
     /// [`super::RGB_ENCODER_PREFIX`].
     pub fn named_tensors(&self, prefix: &str) -> Vec<NamedTensor> {
